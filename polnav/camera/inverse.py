@@ -8,6 +8,7 @@ pixel. The ray map, the polarization axes and the validity mask always match the
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -15,7 +16,7 @@ from numpy.typing import NDArray
 
 from polnav.camera.camera import Camera, apply_per_sample
 from polnav.camera.polarizer import DofpLayout, analyzer_matrix
-from polnav.camera.stokes import aop_dop, stokes_from_intensities
+from polnav.camera.stokes import stokes_from_intensities
 from polnav.errors import PolnavError
 
 DEMOSAIC_METHODS = ("superpixel", "interpolate")
@@ -50,13 +51,22 @@ class StokesImage:
 
     @property
     def aop(self) -> NDArray[np.float64]:
-        """Image AoP, radians in [0, pi), from image +x toward +y (thesis eq. 4.15)."""
-        return aop_dop(self.stokes)[0]
+        """Image AoP, radians in [0, pi), from image +x toward +y (thesis eq. 4.15), as
+        :func:`~polnav.camera.stokes.aop_dop` without computing the DoP."""
+        s0, s1, s2 = self.stokes[..., 0], self.stokes[..., 1], self.stokes[..., 2]
+        half = 0.5 * np.arctan2(s2, s1)  # NaN when S1 or S2 is
+        aop = np.where(half < 0, half + np.pi, np.abs(half))  # np.mod(half, pi), bit for bit, faster
+        aop = np.where(aop >= np.pi, 0.0, aop)  # a tiny negative plus pi rounds to pi
+        return np.where(s0 > 0, aop, np.nan)
 
     @property
     def dop(self) -> NDArray[np.float64]:
-        """Degree of linear polarization (thesis eq. 4.16)."""
-        return aop_dop(self.stokes)[1]
+        """Degree of linear polarization (thesis eq. 4.16), as :func:`~polnav.camera.stokes.aop_dop`
+        (NaN where ``S0 <= 0`` or a component is NaN) without computing the AoP."""
+        s0, s1, s2 = self.stokes[..., 0], self.stokes[..., 1], self.stokes[..., 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dop = np.hypot(s1, s2) / s0
+        return np.where((s0 > 0) & ~np.isnan(s1) & ~np.isnan(s2), dop, np.nan)
 
     def aop_sigma(self) -> NDArray[np.float64]:
         """First-order AoP standard deviation (radians) of each sample from the intensity noise:
@@ -64,12 +74,16 @@ class StokesImage:
         ``var(AoP) = (C11 sin^2 2a - 2 C12 sin 2a cos 2a + C22 cos^2 2a) / (4 P^2)``,
         ``P = sqrt(S1^2 + S2^2)`` measured. Interpolated samples count their channels' reduced
         variance (the correlation between neighbouring samples is not represented)."""
-        M = np.linalg.pinv(analyzer_matrix(self.angles_rad, self.extinction_ratio))
-        iv = (self.v.astype(np.intp) % self.var_pattern.shape[0], self.u.astype(np.intp) % self.var_pattern.shape[1])
-        var = self.sigma_dn[..., None] ** 2 * self.var_pattern[iv]
-        if self.transfer_inv is None:
-            c11, c22, c12 = var @ (M[1] * M[1]), var @ (M[2] * M[2]), var @ (M[1] * M[2])
+        M = _stokes_estimator(tuple(np.asarray(self.angles_rad, dtype=np.float64).tolist()), self.extinction_ratio)
+        rows, cols, n = self.var_pattern.shape
+        # the mosaic cell (v % rows, u % cols); rows and cols are 1 or 2, for which & is % (faster)
+        cell = (self.v.astype(np.intp) & (rows - 1)) * cols + (self.u.astype(np.intp) & (cols - 1))
+        sig2 = self.sigma_dn**2
+        if self.transfer_inv is None:  # per mosaic cell sum_k pattern_k (M1k^2, M2k^2, M1k M2k), then scaled
+            table = self.var_pattern.reshape(rows * cols, n) @ np.stack([M[1] * M[1], M[2] * M[2], M[1] * M[2]], -1)
+            c11, c22, c12 = (sig2 * np.take(table[:, i], cell) for i in range(3))
         else:  # Cov = (T^-1 M) diag(var) (T^-1 M)^T, rows 1 and 2
+            var = sig2[..., None] * self.var_pattern.reshape(rows * cols, n)[cell]
             G = self.transfer_inv[..., 1:, :] @ M
             c11 = np.einsum("...k,...k->...", G[..., 0, :] ** 2, var)
             c22 = np.einsum("...k,...k->...", G[..., 1, :] ** 2, var)
@@ -96,20 +110,11 @@ class StokesImage:
         lattice = (np.rint(self.u).astype(np.intp) % 3 == 0) & (np.rint(self.v).astype(np.intp) % 3 == 0)
         return replace(self, valid=self.valid & lattice)
 
-    def subsample(self, step: int) -> StokesImage:
-        """Every ``step``-th row and column of a 2-D image, as views (no copy, no full pass)."""
-        def grid(a: NDArray | None) -> NDArray | None:
-            return None if a is None else a[::step, ::step]
-
-        return replace(self, stokes=grid(self.stokes), rays=grid(self.rays), axes=grid(self.axes), u=grid(self.u),
-                       v=grid(self.v), sigma_dn=grid(self.sigma_dn), valid=grid(self.valid),
-                       transfer_inv=grid(self.transfer_inv))
-
     def take(self, index: NDArray[np.intp]) -> StokesImage:
         """The samples at flat ``index`` as a 1-D image (every per-sample array ``(n, ...)``), so
         the per-sample methods run on a subset only."""
         def flat(a: NDArray, tail: int) -> NDArray:
-            return a.reshape((-1,) + a.shape[a.ndim - tail:])[index]
+            return np.take(a.reshape((-1,) + a.shape[a.ndim - tail:]), index, axis=0)  # faster than a[index]
 
         return replace(self, stokes=flat(self.stokes, 1), rays=flat(self.rays, 1), axes=flat(self.axes, 1),
                        u=flat(self.u, 0), v=flat(self.v, 0), sigma_dn=flat(self.sigma_dn, 0),
@@ -119,8 +124,13 @@ class StokesImage:
     def e_vectors(self) -> NDArray[np.float64]:
         """The measured E-vector as a unit 3-vector in the camera frame (sign-free):
         ``cos(AoP) a_x + sin(AoP) (d x a_x)``."""
-        a = self.aop[..., None]
-        return np.cos(a) * self.axes + np.sin(a) * np.cross(self.rays, self.axes)
+        a = self.aop
+        c, s = np.cos(a), np.sin(a)
+        x0, x1, x2 = np.moveaxis(self.axes, -1, 0)
+        d0, d1, d2 = np.moveaxis(self.rays, -1, 0)
+        E = np.stack([c * x0 + s * (d1 * x2 - d2 * x1), c * x1 + s * (d2 * x0 - d0 * x2),
+                      c * x2 + s * (d0 * x1 - d1 * x0)])  # by component: faster than np.cross
+        return np.moveaxis(E, 0, -1)  # a view of the stack (of a 1-D image, E.T is contiguous)
 
 
 def _check_frames(camera: Camera, frames: list[NDArray]) -> list[NDArray]:
@@ -187,6 +197,14 @@ def stokes_image(camera: Camera, frames: list[NDArray], method: str = "superpixe
     valid = inside & ~sat & ~dark
     return StokesImage(stokes, rays, axes, u, v, sigma, valid, layout.angles_rad, sensor.extinction_ratio,
                        var_pattern, transfer_inv)
+
+
+@lru_cache(maxsize=16)
+def _stokes_estimator(angles_rad: tuple[float, ...], extinction_ratio: float) -> NDArray[np.float64]:
+    """``(3, n)`` pseudo-inverse of :func:`~polnav.camera.polarizer.analyzer_matrix` (cached, read-only)."""
+    M = np.linalg.pinv(analyzer_matrix(angles_rad, extinction_ratio))
+    M.setflags(write=False)
+    return M
 
 
 def interpolation_variance_pattern(layout: DofpLayout) -> NDArray[np.float64]:

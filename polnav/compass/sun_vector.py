@@ -11,18 +11,22 @@ Method (issue 4):
    (beyond it the AoP is noise-dominated and the first-order model fails: a DoP above
    ``min_dop`` there is mostly the upward noise bias of the DoP). A huge image is thinned to at most
    ``max_pixels`` samples on a regular stride over the usable ones (deterministic).
-2. Weighted least squares: ``s`` = the eigenvector of the smallest eigenvalue of
-   ``A = sum w_i E_i E_i^T``, first with ``w_i = 1 / sigma_i^2``, then iteratively reweighted
-   with ``w_i = psi_i / (sigma_i^2 b_i^2)``, ``b_i = (d_i x E_i) . s`` (so that
-   ``var(E_i . s) = sigma_i^2 b_i^2`` to first order) and ``psi_i`` Tukey's biweight of the
-   normalized residual (clouds, trees, buildings and the ground get weight 0).
-3. Maximum likelihood: Gauss-Newton on the tangent plane of ``s`` on the exact AoP residual
-   ``delta_i(s) = atan((E_i . s) / ((d_i x E_i) . s))`` (the angle that turns the measured
-   E-vector about ``d_i`` into the plane perpendicular to ``s``; to first order
-   ``(E_i . s) / b_i``), Tukey-weighted, then a last few steps on the inliers alone
-   (``|delta_i| / sigma_i <= outlier_threshold * scale``, ``scale`` the robust spread of the
-   normalized residuals, at least 1).
-4. Covariance: the inverse Fisher information of the inlier residuals,
+2. Weighted least squares on a regular subset of at most ``INIT_PIXELS`` samples (it only has to
+   start step 3 inside the basin of the full-data optimum): ``s`` = the eigenvector of the
+   smallest eigenvalue of ``A = sum w_i E_i E_i^T``, first with ``w_i = 1 / sigma_i^2``, then
+   iteratively reweighted with ``w_i = psi_i / (sigma_i^2 b_i^2)``, ``b_i = (d_i x E_i) . s``
+   (so that ``var(E_i . s) = sigma_i^2 b_i^2`` to first order) and ``psi_i`` Tukey's biweight of
+   the normalized residual scaled by its robust spread (clouds, trees, buildings and the ground
+   get weight 0), until ``s`` turns by less than ``INIT_TOL_RAD``.
+3. Maximum likelihood on all samples: Gauss-Newton on the tangent plane of ``s`` on the exact AoP
+   residual ``delta_i(s) = atan((E_i . s) / ((d_i x E_i) . s))`` (the angle that turns the
+   measured E-vector about ``d_i`` into the plane perpendicular to ``s``; to first order
+   ``(E_i . s) / b_i``) of the inliers (``|delta_i| / sigma_i <= outlier_threshold * scale``,
+   ``scale`` the robust spread (1.4826 MAD, at least 1) of all normalized residuals at the
+   start of step 3), until the Gauss-Newton step is below ``GN_TOL_RAD``. As
+   ``(d_i, E_i, d_i x E_i)`` is orthonormal, ``d delta_i / d s = (s x d_i) / |s x d_i|^2``: the
+   normal equations are a few matrix products over ``(3, n)`` arrays.
+4. Covariance: the inverse Fisher information of the inlier residuals at ``s``,
    ``B (J^T W J)^-1 B^T`` with ``J = d delta / d x`` on the tangent basis ``B`` of ``s`` and
    ``W = diag(1 / sigma_i^2)``: rank 2, in the tangent plane of ``s``. It is the noise model's
    covariance; ``quality.residual_rms`` (about 1 when the noise model holds) says how far to
@@ -112,23 +116,43 @@ def _no_fix(reason: str, quality: SunFixQuality) -> SunFix:
 
 #: Samples for the robust start (the maximum-likelihood steps then use all of them).
 INIT_PIXELS = 4000
+#: The reweighting of step 2 stops when the fix turns by less than this (radians); step 3
+#: converges from there in a few steps.
+INIT_TOL_RAD = 1e-4
+#: Gauss-Newton stops when its step is below this (radians) and does not take it: about
+#: 1e-7 rad from the optimum (the steps shrink about 1000-fold each), far below any sigma.
+GN_TOL_RAD = 1e-6
 #: Candidates looked at per sample kept (a 2-D stride changes the count in coarse steps).
 CANDIDATE_FACTOR = 4.0
 
 
+def _cross(a: NDArray, b: NDArray) -> NDArray:
+    """Cross product of 3-vectors or of (3, n) column stacks (np.cross without its axis juggling)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _tangent_basis(s: NDArray) -> NDArray:
-    """(3, 2): two unit vectors perpendicular to ``s`` and to each other."""
-    a = np.eye(3)[int(np.argmin(np.abs(s)))]
-    t1 = np.cross(s, a)
+    """(2, 3): rows ``t1``, ``t2 = s x t1``, unit vectors perpendicular to ``s`` and to each other."""
+    k = int(np.argmin(np.abs(s)))
+    t1 = -s[k] * s
+    t1[k] += 1.0  # e_k minus its component along s
     t1 /= np.linalg.norm(t1)
-    return np.stack([t1, np.cross(s, t1)], axis=1)
+    return np.array([t1, _cross(s, t1)])
 
 
 def _residuals(E: NDArray, F: NDArray, s: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-    """AoP residuals ``delta`` (radians, in [-pi/2, pi/2)), ``a = E.s`` and ``b = F.s``."""
-    a, b = E @ s, F @ s
-    delta = np.arctan2(a, b)
-    return delta - np.pi * np.round(delta / np.pi), a, b
+    """AoP residuals ``delta = atan(a / b)`` (radians, in [-pi/2, pi/2]), ``a = E.s`` and ``b = F.s``
+    (``E``, ``F`` (3, n))."""
+    a, b = s @ E, s @ F
+    return np.arctan2(a * np.copysign(1.0, b), np.abs(b)), a, b
+
+
+def _jacobian(D: NDArray, s: NDArray, a: NDArray, b: NDArray) -> tuple[NDArray, NDArray]:
+    """``J = d delta / d x`` (2, n) on the tangent basis ``T`` (2, 3) of ``s``, and ``T``. As
+    ``(d, E, F)`` is orthonormal, ``d delta / d s = (b E - a F) / (a^2 + b^2) = (s x d) / (a^2 + b^2)``,
+    so ``J_k = ((t_k x s) . d) / (a^2 + b^2)`` with ``t1 x s = -t2``, ``t2 x s = t1``."""
+    T = _tangent_basis(s)
+    return (np.array([-T[1], T[0]]) @ D) / (a * a + b * b), T
 
 
 def _tukey(u: NDArray, c: float = TUKEY_C) -> NDArray:
@@ -136,37 +160,43 @@ def _tukey(u: NDArray, c: float = TUKEY_C) -> NDArray:
     return x * x
 
 
+def _mad(z: NDArray) -> float:
+    """1.4826 x the median of ``|z|`` (by one partition: faster than np.median)."""
+    x, m = np.abs(z), z.size // 2
+    x.partition(m)
+    return 1.4826 * float(x[m] if z.size % 2 else 0.5 * (x[m] + x[:m].max()))
+
+
 def _robust_scale(z: NDArray) -> float:
-    return max(1.0, 1.4826 * float(np.median(np.abs(z))))
+    return max(1.0, _mad(z))
 
 
 def _smallest_eigvec(E: NDArray, w: NDArray) -> tuple[NDArray, NDArray]:
-    vals, vecs = np.linalg.eigh((E * w[:, None]).T @ E)
+    vals, vecs = np.linalg.eigh((E * w) @ E.T)
     return vecs[:, 0], vals
 
 
-def _gauss_newton(E, F, sig, s, weight_fn, n_iter, tol):
-    """Gauss-Newton on the tangent plane minimizing ``sum w_i (delta_i / sigma_i)^2``;
-    ``weight_fn(z)`` gives the weights from the normalized residuals at each step."""
-    done = 0
-    for _ in range(n_iter):
+def _gauss_newton(D, E, F, s, weight_fn, n_iter, tol):
+    """Gauss-Newton on the tangent plane minimizing ``sum w_i delta_i^2``, ``w = weight_fn(delta)``
+    at each step (normal equations ``J W J^T x = -J W delta``, accumulated by matrix products);
+    stops when the step is below ``tol`` (not taken). Returns ``s``, the number of steps solved
+    and ``(delta, b, J, T)`` at ``s``."""
+    for done in range(n_iter + 1):
         delta, a, b = _residuals(E, F, s)
-        w = weight_fn(delta / sig) / sig**2
-        B = _tangent_basis(s)
-        den = a * a + b * b
-        J = ((b[:, None] * E - a[:, None] * F) / den[:, None]) @ B  # d delta / d x
-        H = (J * w[:, None]).T @ J
-        g = (J * w[:, None]).T @ delta
+        J, T = _jacobian(D, s, a, b)
+        if done == n_iter:
+            break
+        Jw = J * weight_fn(delta)
         try:
-            x = -np.linalg.solve(H, g)
+            x = -np.linalg.solve(Jw @ J.T, Jw @ delta)
         except np.linalg.LinAlgError:
             break
-        s = s + B @ x
-        s /= np.linalg.norm(s)
-        done += 1
         if np.linalg.norm(x) < tol:
+            done += 1
             break
-    return s, done
+        s = s + x @ T
+        s /= np.linalg.norm(s)
+    return s, done, (delta, b, J, T)
 
 
 def estimate_sun_vector(
@@ -225,22 +255,23 @@ def estimate_sun_vector(
             raise PolnavError(f"prior_sun_camera must be a finite non-zero 3-vector, got {prior.tolist()}")
 
     # Candidates: a regular, deterministic subsample of independent samples (interpolated
-    # channels: every third row and column), at most about CANDIDATE_FACTOR x max_pixels, by strided
-    # views of a 2-D image so that nothing runs over the full frame; counts are estimated from
-    # the candidates (each stands for ``area`` independent samples).
+    # channels: every third row and column), at most about CANDIDATE_FACTOR x max_pixels, every
+    # k-th row and column of a 2-D image so that nothing runs over the full frame; only the valid
+    # ones are gathered. Counts are estimated from the candidates (each stands for ``area``).
     if img.stokes.ndim == 3:
         base = 3 if img.interpolated else 1
         h, w = img.valid.shape
         k = base * max(1, int(np.ceil(np.sqrt(h * w / base**2 / (CANDIDATE_FACTOR * max_pixels)))))
-        sub = img.subsample(k).take(np.arange(((h + k - 1) // k) * ((w + k - 1) // k)))
-        area = (k / base) ** 2
+        rows, cols = np.nonzero(img.valid[::k, ::k])
+        sub, area = img.take(k * (rows * w + cols)), (k / base) ** 2
     else:
         flat = img.independent_samples()
         cand = np.flatnonzero(flat.valid.reshape(-1))
         step = int(np.ceil(max(cand.size, 1) / (CANDIDATE_FACTOR * max_pixels)))
         sub, area = flat.take(cand[::step]), float(step)
     rays, stokes = sub.rays, sub.stokes
-    valid = sub.valid & np.all(np.isfinite(rays), -1) & np.all(np.isfinite(stokes), -1) & (stokes[:, 0] > 0)
+    # finite rays and Stokes (a NaN or inf component makes the sum non-finite), S0 > 0
+    valid = np.isfinite(rays @ np.ones(3) + stokes @ np.ones(3)) & (stokes[:, 0] > 0)
     n_valid = int(round(valid.sum() * area))
     if valid.sum() < min_pixels:
         return _no_fix(f"too few pixels: {n_valid} valid samples (inside the field of view, not saturated, "
@@ -261,50 +292,53 @@ def estimate_sun_vector(
     idx = np.flatnonzero(usable)
     if idx.size > max_pixels:  # deterministic thinning on a regular stride
         idx = idx[:: int(np.ceil(idx.size / max_pixels))]
-    d = rays[idx]
-    E = sub.e_vectors()[idx]
-    F = np.cross(d, E)  # the direction an AoP error turns E
-    sig = sig_all[idx]
+    # per-sample 3-vectors as contiguous (3, n) rows
+    d = np.take(rays.T, idx, axis=1)
+    E = np.ascontiguousarray(sub.take(idx).e_vectors().T)
+    F = _cross(d, E)  # the direction an AoP error turns E
+    sig = np.take(sig_all, idx)
+    isig2 = 1.0 / sig**2
     n = idx.size
 
     # 2. weighted least squares, then iteratively reweighted (Tukey on the normalized residuals),
     #    on a regular subset of at most INIT_PIXELS samples: it only has to start step 3 inside
     #    the basin of the full-data optimum, which step 3 then reaches on all samples.
     init = slice(None, None, max(1, int(np.ceil(n / INIT_PIXELS))))
-    Ei, Fi, sigi = E[init], F[init], sig[init]
-    s, _ = _smallest_eigvec(Ei, 1.0 / sigi**2)
+    Ei, Fi, sigi, isig2i = E[:, init], F[:, init], sig[init], isig2[init]
+    s, _ = _smallest_eigvec(Ei, isig2i)
     iterations = 0
     for _ in range(max_iterations):
         delta, _, b = _residuals(Ei, Fi, s)
         z = delta / sigi
-        w = _tukey(z / _robust_scale(z)) / (sigi**2 * np.maximum(b * b, _B2_FLOOR))
+        w = _tukey(z / _robust_scale(z)) * isig2i / np.maximum(b * b, _B2_FLOOR)
         s_new, _ = _smallest_eigvec(Ei, w)
         iterations += 1
-        change = np.linalg.norm(np.cross(s, s_new))
+        change = np.linalg.norm(s_new - np.copysign(s, s @ s_new))
         s = s_new
-        if change < 1e-10:
+        if change < INIT_TOL_RAD:
             break
 
-    # 3. maximum likelihood on the AoP residuals: Tukey, then the inliers alone
-    delta, _, _ = _residuals(E, F, s)
-    scale = _robust_scale(delta / sig)
-    s, k = _gauss_newton(E, F, sig, s, lambda z: _tukey(z / scale), max_iterations, 1e-10)
-    iterations += k
-    delta, _, b = _residuals(E, F, s)
-    scale = _robust_scale(delta / sig)
-    s, k = _gauss_newton(E, F, sig, s, lambda z: (np.abs(z) <= outlier_threshold * scale).astype(float), 5, 1e-12)
+    # 3. maximum likelihood on all samples: Gauss-Newton on the inliers, by the robust spread of
+    #    the normalized residuals at the start (taken at the first step, then kept)
+    scale = None
+
+    def inlier_weights(delta: NDArray) -> NDArray:
+        nonlocal scale
+        z = delta / sig
+        scale = _robust_scale(z) if scale is None else scale
+        return (np.abs(z) <= outlier_threshold * scale) * isig2
+
+    s, k, (delta, b, J, T) = _gauss_newton(d, E, F, s, inlier_weights, max_iterations, GN_TOL_RAD)
     iterations += k
 
     # 4. covariance and quality
-    delta, a, b = _residuals(E, F, s)
     z = delta / sig
-    scale = _robust_scale(z)
-    inl = np.abs(z) <= outlier_threshold * scale
+    noise_scale = _mad(z)
+    inl = np.abs(z) <= outlier_threshold * max(1.0, noise_scale)
     n_in = int(inl.sum())
-    Bt = _tangent_basis(s)
-    J = ((b[:, None] * E - a[:, None] * F) / (a * a + b * b)[:, None]) @ Bt
-    Wi = inl / sig**2
-    H = (J * Wi[:, None]).T @ J
+    Wi = inl * isig2
+    H = (J * Wi) @ J.T
+    Bt = T.T
     _, vals = _smallest_eigvec(E, Wi / np.maximum(b * b, _B2_FLOOR))
     ratio = float(vals[0] / vals[1]) if vals[1] > 0 else float("inf")
     try:
@@ -318,7 +352,7 @@ def estimate_sun_vector(
         n_valid=n_valid, n_usable=n_usable, n_used=n, n_inliers=n_in,
         mean_dop=float(dop[idx].mean()),
         residual_rms=float(np.sqrt(np.mean(z[inl] ** 2))) if n_in else float("nan"),
-        noise_scale=float(1.4826 * np.median(np.abs(z))),
+        noise_scale=noise_scale,
         outlier_fraction=1.0 - n_in / n,
         eigen_ratio=ratio, sigma_deg=sigma_deg, iterations=iterations,
     )
@@ -335,7 +369,11 @@ def estimate_sun_vector(
         return _no_fix(f"too uncertain: sun direction sigma {sigma_deg:.3g} deg > {max_sigma_deg} deg", q)
 
     # sign: toward the prior, else toward the mean view direction of the valid rays
-    ref = prior if prior is not None else rays[valid].mean(axis=0)  # (the candidates' rays)
+    if prior is None:  # the sum of the valid candidates' rays, by np.take and a dot (faster than rays[valid])
+        vi = np.flatnonzero(valid)
+        ref = np.ones(vi.size) @ np.take(rays, vi, axis=0)
+    else:
+        ref = prior
     if s @ ref < 0:
         s = -s
     return SunFix(True, None, s, cov, prior is None, q)
