@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import platform
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -126,6 +126,11 @@ def _compass_cases(n: int, seed: int):
     return cases
 
 
+def _grid_index(shape: tuple[int, int], step: int) -> np.ndarray:
+    """Flat indices of every ``step``-th row and column of a 2-D sample grid."""
+    return np.ravel_multi_index(np.ix_(np.arange(0, shape[0], step), np.arange(0, shape[1], step)), shape).ravel()
+
+
 def bench_compass(repeat: int, n_cases: int = 30) -> list[tuple[str, str]]:
     """The compass Monte Carlo of issue 4: fisheye DoFP 1224x1024, 8 bit, sensor noise."""
     from polnav.camera.camera import Camera
@@ -134,8 +139,9 @@ def bench_compass(repeat: int, n_cases: int = 30) -> list[tuple[str, str]]:
     from polnav.camera.render import NoiseSpec, Scene, render_frames
     from polnav.compass.crlb import heading_crlb
     from polnav.compass.sun_vector import estimate_sun_vector
+    from polnav.compass.thesis import attitude_from_pattern, yaw_from_azimuth
     from polnav.estimate import Ephemeris, observe
-    from polnav.geometry import euler_zyx_to_matrix
+    from polnav.geometry import euler_zyx_to_matrix, zenith_azimuth_ned
     from polnav.sky.berry import BerrySky
     from polnav.sky.clouds import CloudySky
     from polnav.sky.rayleigh import RayleighSky
@@ -145,11 +151,39 @@ def bench_compass(repeat: int, n_cases: int = 30) -> list[tuple[str, str]]:
     for label, make_sky, with_crlb in (("clear Rayleigh", lambda k: RayleighSky(), True),
                                        ("Berry + 30 % cloud", lambda k: CloudySky(BerrySky(), 0.3, seed=k), False)):
         errs, flips, nofix, ratios = [], 0, 0, []
+        # the thesis' algorithms on the same frames (polnav.compass.thesis): 5.9 yaw from the
+        # meridian azimuth (every 2nd row and column), rays levelled by the known roll/pitch;
+        # 5.13 roll/pitch/yaw from the DoP > 0.4 pattern (every 8th row and column), bounds roll,
+        # pitch +-35 deg and yaw +-20 deg about 5.9's (our choice), the turn about the sun axis
+        # (unobservable from the pattern) tie-broken to the centre of the bounds
+        thesis = {"5.9": ([], [0, 0]), "5.13": ([], [0, 0])}
+        t_thesis = {"5.9": 0.0, "5.13": 0.0}
         for k, (t, lat, lon, r, p, y) in enumerate(_compass_cases(n_cases, 7)):
             eph = Ephemeris.at(t, lat, lon)
             scene = Scene(make_sky(k), eph.sun_ned, euler_zyx_to_matrix(r, p, y))
             frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=k).frames
             rec = observe(camera, frames, ephemeris=eph, roll_rad=r, pitch_rad=p)
+            img = stokes_image(camera, frames, method="interpolate")
+            zs, az = (float(v) for v in zenith_azimuth_ned(eph.sun_ned))
+            t0 = time.perf_counter()
+            y9 = yaw_from_azimuth(img.take(_grid_index(img.valid.shape, 2)), camera.R_body_camera, az, r, p)
+            t_thesis["5.9"] += time.perf_counter() - t0
+            fixes = {"5.9": y9.yaw_deg if y9.valid else None, "5.13": None}
+            if y9.valid:
+                t0 = time.perf_counter()
+                a13 = attitude_from_pattern(img.take(_grid_index(img.valid.shape, 8)), camera.R_body_camera, zs, az,
+                                            [[-35, 35], [-35, 35], [y9.yaw_deg - 20, y9.yaw_deg + 20]],
+                                            grid_step_deg=(10.0, 10.0, 20.0), n_starts=1)
+                t_thesis["5.13"] += time.perf_counter() - t0
+                fixes["5.13"] = float(a13.euler_deg[2]) if a13.valid else None
+            for name, est in fixes.items():
+                e_list, counts = thesis[name]
+                if est is None:
+                    counts[1] += 1
+                    continue
+                e = (est - np.rad2deg(y) + 180.0) % 360.0 - 180.0
+                counts[0] += abs(e) > 90.0
+                e_list.append(abs(e))
             if rec["heading_deg"] is None:
                 nofix += 1
                 continue
@@ -164,6 +198,12 @@ def bench_compass(repeat: int, n_cases: int = 30) -> list[tuple[str, str]]:
         rows.append((f"compass {label}: 180-deg errors, no heading", f"{flips}, {nofix}"))
         if ratios:
             rows.append((f"compass {label}: heading RMSE / CRLB", f"{np.sqrt(np.mean(ratios)):.2f}"))
+        for name, what in (("5.9", "yaw from azimuth, levelled"), ("5.13", "roll/pitch/yaw from pattern")):
+            e_list, (n_flip, n_none) = thesis[name]
+            b = np.array(e_list)
+            fig = f"{np.median(b):.3f} / {np.percentile(b, 95):.3f} deg" if len(b) else "no fixes"
+            rows.append((f"thesis {name} {label}: {what}, heading error median / p95 ({len(b)} of {n_cases})",
+                         f"{fig}; 180-deg {n_flip}, none {n_none}; {t_thesis[name] / n_cases * 1e3:.0f} ms/frame"))
     for w, h in ((612, 512), (2448, 2048)):
         cam = Camera(default_fisheye_spec(w, h))
         t, lat, lon, r, p, y = _compass_cases(1, 3)[0]
