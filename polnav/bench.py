@@ -90,7 +90,7 @@ def bench_stokes(repeat: int) -> list[tuple[str, str]]:
 
 
 def bench_calibration(repeat: int) -> list[tuple[str, str]]:
-    from polnav.camera.camera import Camera, apply_per_sample
+    from polnav.camera.camera import Camera
     from polnav.camera.inverse import stokes_image
     from polnav.camera.presets import default_catadioptric_spec
     from polnav.camera.render import NoiseSpec, Scene, render_frames
@@ -99,12 +99,12 @@ def bench_calibration(repeat: int) -> list[tuple[str, str]]:
 
     t0 = time.perf_counter()
     camera = Camera(default_catadioptric_spec(2048, 2048))
-    tinv, _ = camera.sample_transfer_inverse(superpixel=False)
+    camera.sample_transfer_inverse(superpixel=False)  # builds and caches the calibration maps
     setup = time.perf_counter() - t0
     scene = Scene(RayleighSky(), direction_ned(np.deg2rad(40), np.deg2rad(120)), np.eye(3))
     frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=0).frames
     reflected = stokes_image(camera, frames, calibrate=False).stokes
-    cal = best_time(lambda: apply_per_sample(tinv, reflected), repeat)
+    cal = best_time(lambda: camera.calibrate_stokes(reflected, False), repeat)
     full = best_time(lambda: stokes_image(camera, frames), repeat)
     return [("catadioptric 2048x2048: ray and calibration maps (once per camera)", f"{setup * 1e3:.0f} ms"),
             ("catadioptric 2048x2048: calibration, reflected -> incident Stokes", f"{cal * 1e3:.0f} ms"),

@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from polnav.camera.camera import Camera
+from polnav.camera.camera import Camera, apply_per_sample
 from polnav.camera.catadioptric import CatadioptricLens
 from polnav.camera.inverse import stokes_image
 from polnav.camera.lens import build_lens
@@ -19,7 +19,7 @@ from polnav.camera.mirror_calibration import (
     fit_mirror,
     fit_mirror_normals,
 )
-from polnav.camera.presets import default_catadioptric_spec
+from polnav.camera.presets import default_catadioptric_spec, default_pinhole_spec
 from polnav.camera.render import NoiseSpec, Scene, render_frames
 from polnav.camera.spec import MirrorSpec, PolarizerSpec
 from polnav.camera.stokes import aop_dop
@@ -390,3 +390,81 @@ def test_mirror_fit_of_a_parabola_and_its_input_checks():
         fit_mirror_normals(nm, "parabolic", {"R_m": 0.02, "h_m": 0.02})
     with pytest.raises(PolnavError, match="same length"):
         fit_mirror(nm.theta, nm.psi[:-1], nm.u, nm.v, None, "parabolic", guess)
+
+
+# -- structured calibration ----------------------------------------------------------------
+@pytest.mark.parametrize("mirror", [SphericalMirror(0.02), ParabolicMirror(0.02, 0.015),
+                                    UniformMirror(np.deg2rad(89.0), 0.02)])
+def test_structured_inverse_is_the_per_pixel_inverse(mirror):
+    """Five numbers per ray (A', B', C', w) rebuild the nine of stokes_transfer_inverse exactly,
+    NaN and well_conditioned included; the structure itself is [[A', B', 0], [B', A', 0],
+    [0, 0, C']] @ R3(psi + 90 deg) with R3 the Stokes rotator, checked entry by entry."""
+    lens = CatadioptricLens(mirror, 120, 90, (61.3, 40.7), 0.02 / 40, occlusion_radius_px=3.0)
+    rng = np.random.default_rng(3)
+    rays = lens.rays_at(rng.uniform(-5, 125, 4000), rng.uniform(-5, 95, 4000))
+    rays[::97] = np.nan
+    tinv, good = lens.stokes_transfer_inverse(rays)
+    st = lens.stokes_transfer_inverse_structured(rays)
+    assert st.shape == good.shape and np.array_equal(st.well_conditioned, good)
+    assert good.any()
+    if not isinstance(mirror, ParabolicMirror):  # these show ill-conditioned pixels too
+        assert (~good & np.isfinite(rays[:, 0])).any()
+    np.testing.assert_array_equal(st.matrices(), tinv)  # NaN where tinv is NaN
+    ok = np.isfinite(tinv).all((-1, -2))
+    assert np.array_equal(ok, np.isfinite(st.coefficients).all(0)) and np.array_equal(ok, np.isfinite(st.rotation))
+    a, b, c = st.coefficients[:, ok]
+    psi = np.arctan2(rays[ok, 1], rays[ok, 0]) + np.pi / 2
+    M = np.zeros((ok.sum(), 3, 3))
+    M[:, 0, 0], M[:, 0, 1], M[:, 1, 0], M[:, 1, 1], M[:, 2, 2] = a, b, b, a, c
+    R = np.zeros_like(M)
+    R[:, 0, 0], R[:, 1, 1], R[:, 2, 2] = 1.0, np.cos(2 * psi), np.cos(2 * psi)
+    R[:, 1, 2], R[:, 2, 1] = np.sin(2 * psi), -np.sin(2 * psi)
+    scale = np.abs(tinv[ok]).max(axis=(-1, -2), keepdims=True)
+    assert (np.abs(M @ R - tinv[ok]) / scale).max() < 1e-14
+
+
+@pytest.mark.parametrize("dofp, superpixel", [(False, False), (True, True), (True, False)])
+def test_calibrate_stokes_equals_the_per_sample_product(dofp, superpixel):
+    cam = Camera(spec(96, dofp=dofp))
+    tinv, good = cam.sample_transfer_inverse(superpixel)
+    st = cam.sample_structured_inverse(superpixel)
+    assert st is not None and np.array_equal(st.well_conditioned, good)
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=good.shape + (3,))
+    x[..., 0] += 4.0
+    x[3, 5, 1] = np.nan
+    ref = apply_per_sample(tinv, x)
+    got = cam.calibrate_stokes(x, superpixel)
+    assert got.shape == x.shape and np.array_equal(np.isnan(got), np.isnan(ref))
+    fin = np.isfinite(ref).all(-1)
+    assert (~good & fin).any()  # the ill-conditioned pixels are computed too, not masked
+    err = np.abs(got[fin] - ref[fin]).max(-1) / np.abs(ref[fin]).max(-1)
+    assert err[good[fin]].max() < 1e-13 and err.max() < 1e-11
+    inplace = x.copy()
+    assert cam.calibrate_stokes(inplace, superpixel, overwrite=True) is inplace
+    np.testing.assert_array_equal(inplace, got)
+    strided = np.concatenate([x, x], axis=-1)[..., :3]  # not contiguous: a new array, input untouched
+    keep = strided.copy()
+    res = cam.calibrate_stokes(strided, superpixel, overwrite=True)
+    assert res is not strided and np.array_equal(strided, keep, equal_nan=True)
+    np.testing.assert_array_equal(res, got)
+    buf = np.empty_like(x)
+    assert st.apply(x, out=buf) is buf
+    np.testing.assert_array_equal(buf, got)
+    # chunked on the thread pool: the same numbers for any chunk size
+    np.testing.assert_array_equal(st.apply(x, chunk=100), got)
+    with pytest.raises(PolnavError, match="shape"):
+        st.apply(x[:-1])
+    with pytest.raises(PolnavError, match="out must be"):
+        st.apply(x, out=np.empty(x.shape, np.float32))
+    with pytest.raises(PolnavError, match="overlap"):
+        big = np.empty((x.size + 3,))
+        big[3:] = x.ravel()
+        st.apply(big[3:].reshape(x.shape), out=big[:-3].reshape(x.shape))
+
+
+def test_calibrate_stokes_of_a_lens_without_a_transfer_is_the_identity():
+    cam = Camera(default_pinhole_spec(306, 256))
+    assert cam.sample_structured_inverse(False) is None and cam.sample_transfer_inverse(False) is None
+    x = np.ones((256, 306, 3))
+    assert cam.calibrate_stokes(x, False) is x

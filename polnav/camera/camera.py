@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -14,6 +15,9 @@ from polnav.camera.polarizer import DofpLayout, StackLayout, layout_from_spec
 from polnav.camera.sensor import SensorModel
 from polnav.camera.spec import CameraSpec
 from polnav.parallel import map_chunks
+
+if TYPE_CHECKING:
+    from polnav.camera.catadioptric import StructuredInverse
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +89,12 @@ class Camera:
         key = "_tinv_super" if superpixel else "_tinv_pixel"
         if key not in self.__dict__:
             rays = self.superpixel_rays if superpixel else self.pixel_rays
+            structured = self.sample_structured_inverse(superpixel)
+            if structured is not None:  # the same matrices, without computing the lens twice
+                view = structured.matrices()
+                _readonly(view.base if view.base is not None else view)
+                self.__dict__[key] = (_readonly(view), structured.well_conditioned)
+                return self.__dict__[key]
             flat = rays.reshape(-1, 3)
             ok = np.isfinite(flat[:, 0])
             got = self.lens.stokes_transfer_inverse(flat[ok]) if ok.any() else None
@@ -98,6 +108,53 @@ class Camera:
                 view = np.moveaxis(_readonly(planar), -1, 0).reshape(rays.shape[:-1] + (3, 3))
                 self.__dict__[key] = (view, _readonly(good.reshape(rays.shape[:-1])))
         return self.__dict__[key]
+
+    def sample_structured_inverse(self, superpixel: bool) -> StructuredInverse | None:
+        """The lens' Stokes-transfer inverse at the superpixel or pixel rays in structured form
+        (cached): a :class:`~polnav.camera.catadioptric.StructuredInverse` of shape ``(h, w)``,
+        or None if the lens has no such form (or no transfer at all)."""
+        key = "_sinv_super" if superpixel else "_sinv_pixel"
+        if key not in self.__dict__:
+            structured = getattr(self.lens, "stokes_transfer_inverse_structured", None)
+            got = None
+            if structured is not None:
+                from polnav.camera.catadioptric import StructuredInverse
+
+                rays = self.superpixel_rays if superpixel else self.pixel_rays
+                flat = rays.reshape(-1, 3)
+                ok = np.isfinite(flat[:, 0])
+                if ok.any():
+                    part = structured(flat[ok])
+                    coefficients = np.full((3, len(flat)), np.nan)
+                    rotation = np.full(len(flat), complex(np.nan, np.nan))
+                    good = np.zeros(len(flat), bool)
+                    coefficients[:, ok] = part.coefficients
+                    rotation[ok] = part.rotation
+                    good[ok] = part.well_conditioned
+                    hw = rays.shape[:-1]
+                    got = StructuredInverse(coefficients.reshape((3,) + hw), rotation.reshape(hw), good.reshape(hw))
+            self.__dict__[key] = got
+        return self.__dict__[key]
+
+    def calibrate_stokes(self, stokes: NDArray, superpixel: bool, overwrite: bool = False) -> NDArray:
+        """Reflected image-frame Stokes ``(h, w, 3)`` at the superpixel or pixel rays -> the
+        incident ones: ``apply_per_sample(T^-1, stokes)`` with ``T^-1`` of
+        :meth:`sample_transfer_inverse`, by the lens' structured form where it has one
+        (:meth:`sample_structured_inverse`, about twice as fast), equal to rounding. Not masked by
+        ``well_conditioned``. ``overwrite``: the result may be written over ``stokes`` (and is
+        then ``stokes`` itself) when that is a writeable C-contiguous float64 array, which saves
+        allocating (page-faulting) a new one. A lens without a transfer returns ``stokes``."""
+        structured = self.sample_structured_inverse(superpixel)
+        if structured is not None:
+            out = None
+            if (overwrite and isinstance(stokes, np.ndarray) and stokes.dtype == np.float64
+                    and stokes.flags.c_contiguous and stokes.flags.writeable):
+                out = stokes
+            return structured.apply(stokes, out=out)
+        calibration = self.sample_transfer_inverse(superpixel)
+        if calibration is None:
+            return stokes
+        return apply_per_sample(calibration[0], stokes)
 
 
 def apply_per_sample(T: NDArray, x: NDArray, chunk: int = 1 << 17) -> NDArray:

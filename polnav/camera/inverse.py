@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from polnav.camera.camera import Camera, apply_per_sample
+from polnav.camera.camera import Camera
 from polnav.camera.polarizer import DofpLayout, analyzer_matrix
 from polnav.camera.stokes import stokes_from_intensities
 from polnav.errors import PolnavError
@@ -190,7 +190,7 @@ def stokes_image(camera: Camera, frames: list[NDArray], method: str = "superpixe
     transfer_inv = None
     if calibration is not None:  # a mirror: image Stokes back to the incident ones
         transfer_inv, conditioned = calibration
-        stokes = apply_per_sample(transfer_inv, stokes)
+        stokes = camera.calibrate_stokes(stokes, superpixel, overwrite=True)
         inside = inside & conditioned
     sigma = sensor.dn_noise_sigma(np.mean(channels, axis=-1))
     dark = stokes[..., 0] < DARK_SIGMAS * sensor.dn_noise_sigma(0.0)
