@@ -1,0 +1,154 @@
+"""Gyroscope (and accelerometer) noise from datasheet units, and the discrete process noise of
+the attitude error state.
+
+Continuous-time model (body frame, FRD)::
+
+    omega_measured = omega_true + bias + n_g,     n_g white, density sigma_g   [rad/s/sqrt(Hz)]
+    d(bias)/dt     = n_b,                         n_b white, density sigma_b   [rad/s^2/sqrt(Hz)]
+
+(``rad/s^2/sqrt(Hz)`` is the same as ``rad/s/sqrt(s)``: the bias drifts by ``sigma_b sqrt(T)``
+in ``T`` seconds.) Datasheets give ``sigma_g`` as a rate noise density (``deg/s/sqrt(Hz)``) or an
+angle random walk (``deg/sqrt(h)``; ``1 deg/sqrt(h) = 1/60 deg/s/sqrt(Hz)``), and the bias as an
+"instability" (the Allan deviation floor, ``deg/h``) which is no random walk; we model it as one
+whose density reaches that instability over a correlation time ``tau`` (the driving noise of a
+first-order Gauss-Markov process of standard deviation ``B`` and time constant ``tau`` is
+``B sqrt(2 / tau)``), times a safety factor.
+
+The error state is ``[dtheta (3), dbias (3)]`` with the body-frame (right) attitude error
+``q = q_hat (x) Exp(dtheta)``; :meth:`ImuNoise.discrete_q` integrates the noise over ``dt``
+with ``Phi_theta_b = -dt I``::
+
+    Q_tt = (sigma_g^2 dt + sigma_b^2 dt^3 / 3) I,  Q_tb = -sigma_b^2 dt^2 / 2 I,  Q_bb = sigma_b^2 dt I
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from polnav.errors import PolnavError
+
+__all__ = ["IMU_PRESETS", "ImuNoise"]
+
+DEG = math.pi / 180.0
+G0 = 9.80665
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    """Continuous noise densities of a gyro (and accelerometer), SI units.
+
+    ``gyro_noise``: rate noise density, rad/s/sqrt(Hz). ``gyro_bias_walk``: bias random walk
+    density, rad/s^2/sqrt(Hz). ``acc_noise``: accelerometer noise density, m/s^2/sqrt(Hz)
+    (informative: the gravity update's noise is dominated by vibration and manoeuvres, see
+    :class:`polnav.filter.AttitudeFilter`). ``source``: where the figures come from.
+    """
+
+    gyro_noise: float
+    gyro_bias_walk: float
+    acc_noise: float = 70e-6 * G0
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("gyro_noise", "gyro_bias_walk", "acc_noise"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v >= 0):
+                raise PolnavError(f"ImuNoise.{name} must be a finite number >= 0, got {v!r}")
+        if self.gyro_noise == 0 and self.gyro_bias_walk == 0:
+            # allowed (zero-noise simulations), but the filter then needs a floor: see discrete_q
+            pass
+
+    @classmethod
+    def from_datasheet(
+        cls,
+        *,
+        gyro_noise_dps_rthz: float | None = None,
+        gyro_arw_deg_rth: float | None = None,
+        bias_instability_deg_h: float | None = None,
+        bias_tau_s: float = 100.0,
+        bias_safety: float = 3.0,
+        bias_walk_dps_rts: float | None = None,
+        acc_noise_ug_rthz: float = 70.0,
+        source: str = "",
+    ) -> ImuNoise:
+        """From datasheet units: the gyro noise as a density (``deg/s/sqrt(Hz)``) or an angle
+        random walk (``deg/sqrt(h)``); the bias either as a random walk (``deg/s/sqrt(s)``) or as
+        a bias instability (``deg/h``) turned into a random walk of density
+        ``bias_safety * B * sqrt(2 / bias_tau_s)``; the accelerometer density in ``ug/sqrt(Hz)``."""
+        if (gyro_noise_dps_rthz is None) == (gyro_arw_deg_rth is None):
+            raise PolnavError("give exactly one of gyro_noise_dps_rthz and gyro_arw_deg_rth")
+        if gyro_noise_dps_rthz is not None:
+            g = float(gyro_noise_dps_rthz) * DEG
+        else:
+            g = float(gyro_arw_deg_rth) / 60.0 * DEG
+        if bias_walk_dps_rts is not None:
+            b = float(bias_walk_dps_rts) * DEG
+        elif bias_instability_deg_h is not None:
+            if not bias_tau_s > 0:
+                raise PolnavError(f"bias_tau_s must be > 0, got {bias_tau_s}")
+            b = bias_safety * float(bias_instability_deg_h) * DEG / 3600.0 * math.sqrt(2.0 / bias_tau_s)
+        else:
+            raise PolnavError("give the bias as bias_walk_dps_rts or bias_instability_deg_h")
+        return cls(gyro_noise=g, gyro_bias_walk=b, acc_noise=float(acc_noise_ug_rthz) * 1e-6 * G0, source=source)
+
+    @classmethod
+    def preset(cls, name: str) -> ImuNoise:
+        """One of :data:`IMU_PRESETS` (case-insensitive)."""
+        key = name.lower().replace("_", "-")
+        if key not in IMU_PRESETS:
+            raise PolnavError(f"unknown IMU preset {name!r}; known: {', '.join(IMU_PRESETS)}")
+        return IMU_PRESETS[key]
+
+    def discrete_q(self, dt: float, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """6x6 discrete process noise of ``[dtheta, dbias]`` over ``dt`` seconds (see the module
+        docstring). ``out``: a 6x6 array to fill (no allocation)."""
+        if out is None:
+            out = np.zeros((6, 6))
+        g2 = self.gyro_noise * self.gyro_noise
+        b2 = self.gyro_bias_walk * self.gyro_bias_walk
+        qtt = g2 * dt + b2 * dt * dt * dt / 3.0
+        qtb = -0.5 * b2 * dt * dt
+        qbb = b2 * dt
+        for i in range(3):
+            out[i, i] = qtt
+            out[i, i + 3] = qtb
+            out[i + 3, i] = qtb
+            out[i + 3, i + 3] = qbb
+        return out
+
+
+#: Presets with their sources (figures are the datasheets' typical values).
+IMU_PRESETS: dict[str, ImuNoise] = {
+    # TDK InvenSense ICM-42688-P datasheet (DS-000347): gyro rate noise spectral density
+    # 0.0028 deg/s/sqrt(Hz), accelerometer noise 70 ug/sqrt(Hz). It states no bias instability;
+    # we take a bias random walk of 3e-4 deg/s/sqrt(s) (about 1 deg/h-class MEMS drift over a
+    # 100 s correlation time, times a safety factor of a few).
+    "icm-42688-p": ImuNoise.from_datasheet(
+        gyro_noise_dps_rthz=0.0028,
+        bias_walk_dps_rts=3e-4,
+        acc_noise_ug_rthz=70.0,
+        source="TDK ICM-42688-P datasheet: gyro 0.0028 dps/rtHz, accel 70 ug/rtHz; bias walk 3e-4 dps/rts (assumed)",
+    ),
+    # Bosch BMI088 datasheet (BST-BMI088-DS001): gyro rate noise density 0.014 deg/s/sqrt(Hz),
+    # accelerometer noise density 175 ug/sqrt(Hz). Bias instability: about 2 deg/h (Bosch's
+    # figure for the BMI088 gyro); modelled as a random walk with bias_safety=3 over 100 s.
+    "bmi088": ImuNoise.from_datasheet(
+        gyro_noise_dps_rthz=0.014,
+        bias_instability_deg_h=2.0,
+        acc_noise_ug_rthz=175.0,
+        source="Bosch BMI088 datasheet: gyro 0.014 dps/rtHz, bias instability 2 deg/h, accel 175 ug/rtHz",
+    ),
+}
+
+#: The filter's default: the BMI088 gyro noise (five times the ICM-42688-P figure, covering the
+#: vibration of a small multirotor) with the bias walk of 3e-4 deg/s/sqrt(s) (several times the
+#: random walk equivalent of either part's bias instability, to be safe).
+DEFAULT_IMU = ImuNoise.from_datasheet(
+    gyro_noise_dps_rthz=0.014,
+    bias_walk_dps_rts=3e-4,
+    acc_noise_ug_rthz=175.0,
+    source="default: BMI088 gyro noise 0.014 dps/rtHz (covers ICM-42688-P 0.0028), bias walk 3e-4 dps/rts",
+)

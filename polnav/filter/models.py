@@ -1,0 +1,266 @@
+"""Measurement models shared by the EKF and the UKF.
+
+Every model is built from one measurement and offers, for a nominal attitude ``q_nb``
+(scalar-first tuple or array, body FRD to NED):
+
+- ``z``: the measurement in the model's measurement space, ``R``: its covariance (invertible);
+- ``predict(q)``: the predicted measurement ``h(q)``;
+- ``jacobian(q)``: ``dh / d dtheta`` (``m x 3``) for the body-frame (right) attitude error
+  ``q = q_hat (x) Exp(dtheta)``; the gyro bias does not enter any measurement;
+- ``residual(a, b)``: ``a - b`` with angles wrapped to ``(-pi, pi]`` (works on stacks too);
+- ``mean(zs, w)``: the weighted mean of predicted measurements (angles averaged as wrapped
+  differences about the first one, so negative weights are fine).
+
+Vector measurements (sun, gravity, magnetometer) are unit directions ``m`` in body against a
+NED reference ``r``: ``h(q) = R(q).T r``. Their covariance may be rank 2 (only the tangent plane
+of ``m`` carries information), so the model works in a 2-D tangent basis ``T`` (3x2, orthonormal,
+perpendicular to the measured direction): ``z = T.T m = 0``, ``h(q) = T.T R(q).T r``,
+``R = T.T C T`` (2x2, invertible, in the measurement space of :class:`VectorModel`: the
+geodesic rotation from the prediction to the measurement, whose Jacobian is ``T.T``).
+
+Euler measurements (ZYX): the derivative of (roll, pitch, yaw) with respect to a body-frame
+rotation is the Euler kinematics matrix, ``roll: [1, sin(r) tan(p), cos(r) tan(p)]``,
+``pitch: [0, cos(r), -sin(r)]``, ``yaw: [0, sin(r)/cos(p), cos(r)/cos(p)]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from polnav.errors import PolnavError
+from polnav.filter.quaternion import euler_zyx_s, rotate_inverse_s
+
+__all__ = [
+    "EulerModel",
+    "VectorModel",
+    "gravity_model",
+    "heading_model",
+    "roll_pitch_model",
+    "tangent_basis",
+    "wrap_angle",
+]
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a):
+    """Angles wrapped to ``[-pi, pi)`` (arrays or floats)."""
+    return (np.asarray(a) + math.pi) % TWO_PI - math.pi
+
+
+def _tangent_s(m):
+    """Two unit vectors (tuples) ``t1, t2 = m x t1`` completing the unit ``m`` to a right-handed
+    orthonormal frame."""
+    mx, my, mz = m
+    ax, ay, az = abs(mx), abs(my), abs(mz)
+    # t1 = m x (the coordinate axis least aligned with m), normalized
+    if ax <= ay and ax <= az:
+        t1x, t1y, t1z = 0.0, mz, -my
+    elif ay <= az:
+        t1x, t1y, t1z = -mz, 0.0, mx
+    else:
+        t1x, t1y, t1z = my, -mx, 0.0
+    n = math.sqrt(t1x * t1x + t1y * t1y + t1z * t1z)
+    t1x, t1y, t1z = t1x / n, t1y / n, t1z / n
+    return (t1x, t1y, t1z), (my * t1z - mz * t1y, mz * t1x - mx * t1z, mx * t1y - my * t1x)
+
+
+def tangent_basis(m) -> NDArray[np.float64]:
+    """3x2 orthonormal basis ``[t1, t2]`` of the plane perpendicular to the unit vector ``m``,
+    with ``(m, t1, t2)`` right-handed."""
+    t1, t2 = _tangent_s((float(m[0]), float(m[1]), float(m[2])))
+    return np.array((t1, t2)).T
+
+
+def _unit3_s(v, name: str) -> tuple[float, float, float]:
+    v = np.asarray(v, dtype=np.float64)
+    if v.shape != (3,):
+        raise PolnavError(f"{name} must be a 3-vector, got shape {v.shape}")
+    x, y, z = v.tolist()
+    n = math.sqrt(x * x + y * y + z * z)
+    if not math.isfinite(n):
+        raise PolnavError(f"{name} must be finite, got {v.tolist()}")
+    if n == 0:
+        raise PolnavError(f"{name} must not be the zero vector")
+    return (x / n, y / n, z / n)
+
+
+def _cov(c, shape: tuple[int, int], name: str) -> NDArray[np.float64]:
+    """A finite covariance of ``shape``; its symmetric part is used."""
+    c = np.asarray(c, dtype=np.float64)
+    if c.shape != shape:
+        c = np.atleast_2d(c)
+        if c.shape != shape:
+            raise PolnavError(f"{name} must be a {shape[0]}x{shape[1]} matrix, got shape {c.shape}")
+    if not math.isfinite(float(c.sum())):
+        raise PolnavError(f"{name} must be finite")
+    return c
+
+
+class VectorModel:
+    """A unit direction measured in body against its NED reference (see the module docstring).
+
+    ``meas_body``, ``ref_ned``: 3-vectors (normalized here). ``cov_body``: 3x3 covariance of
+    the measured *unit* vector (rad^2 in the tangent plane), full or rank 2.
+
+    Measurement space: the rotation (a rotation vector, perpendicular to the measured direction
+    ``m``, in the tangent basis ``T``) that takes the predicted direction ``h = R(q).T r`` onto
+    ``m``: ``h(q) = T.T (angle(h, m) unit(h x m))``, measured value ``z = 0``. With
+    ``q_true = q_hat (x) Exp(dtheta)``, ``R(q_hat).T r = Exp(dtheta) m``, so the residual
+    ``z - h(q_hat)`` is the part of ``dtheta`` perpendicular to ``m`` *exactly* (not only to
+    first order): ``H = T.T`` (null space: the rotation about ``m``, which a vector cannot
+    observe). A tangent-plane noise ``n`` of the measured vector is the rotation ``m x n``, so
+    ``R = J (T.T C T) J.T`` with ``J = T.T [m]x T`` (a quarter turn in the tangent plane).
+    To first order this is the usual ``T.T (m - h)`` with ``H = T.T [h]x``, but the geodesic
+    residual keeps a precise measurement after a large attitude error from over-correcting.
+    """
+
+    kind = "vector"
+    dim = 2
+    angles = None
+
+    __slots__ = ("R", "_H", "_m", "_r", "_t", "z")
+
+    def __init__(self, meas_body, ref_ned, cov_body, name: str = "vector") -> None:
+        self._m = m = _unit3_s(meas_body, f"{name}: measured body vector")
+        self._r = _unit3_s(ref_ned, f"{name}: NED reference vector")
+        C = _cov(cov_body, (3, 3), f"{name}: covariance")
+        self._t = _tangent_s(m)
+        self._H = Tt = np.array(self._t)
+        self.z = np.zeros(2)
+        Rt = Tt @ C @ Tt.T
+        r00, r11, r01 = float(Rt[0, 0]), float(Rt[1, 1]), 0.5 * float(Rt[0, 1] + Rt[1, 0])
+        tr = r00 + r11
+        if not (r00 > 0 and r11 > 0 and r00 * r11 - r01 * r01 > 1e-10 * tr * tr):
+            raise PolnavError(f"{name}: covariance is singular (or not positive) in the tangent plane of the measured vector")
+        # J = [[0, -1], [1, 0]] (m x t1 = t2, m x t2 = -t1): J Rt J.T
+        self.R = np.array(((r11, -r01), (-r01, r00)))
+
+    @property
+    def m(self) -> NDArray[np.float64]:
+        """The measured unit vector (body)."""
+        return np.array(self._m)
+
+    @property
+    def r(self) -> NDArray[np.float64]:
+        """The reference unit vector (NED)."""
+        return np.array(self._r)
+
+    @property
+    def T(self) -> NDArray[np.float64]:
+        """The 3x2 tangent basis ``[t1, t2]`` of the measured vector."""
+        return self._H.T.copy()
+
+    @property
+    def Tt(self) -> NDArray[np.float64]:
+        return self._H.copy()
+
+    def predict(self, q) -> NDArray[np.float64]:
+        hx, hy, hz = rotate_inverse_s(q, self._r)
+        mx, my, mz = self._m
+        cx, cy, cz = hy * mz - hz * my, hz * mx - hx * mz, hx * my - hy * mx  # h x m
+        s = math.sqrt(cx * cx + cy * cy + cz * cz)
+        c = hx * mx + hy * my + hz * mz
+        k = 1.0 if s < 1e-12 else math.atan2(s, c) / s
+        (ax, ay, az), (bx, by, bz) = self._t
+        return np.array((k * (ax * cx + ay * cy + az * cz), k * (bx * cx + by * cy + bz * cz)))
+
+    def predict_and_jacobian(self, q) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``h(q)`` and its Jacobian ``T.T`` (exact at the measurement; see the class)."""
+        return self.predict(q), self._H
+
+    def jacobian(self, q) -> NDArray[np.float64]:
+        return self._H
+
+    @staticmethod
+    def residual(a, b):
+        return np.subtract(a, b)
+
+    @staticmethod
+    def mean(zs, w):
+        return np.dot(w, zs)
+
+
+class EulerModel:
+    """Measured ZYX Euler angles (a subset of roll, pitch, yaw; radians), wrapped residuals.
+
+    ``which``: indices into (roll, pitch, yaw), e.g. ``(2,)`` for heading, ``(0, 1)`` for
+    roll/pitch. ``cov``: their covariance (rad^2).
+    """
+
+    kind = "euler"
+    __slots__ = ("R", "angles", "dim", "which", "z")
+
+    def __init__(self, which: tuple[int, ...], values, cov, name: str = "euler") -> None:
+        self.which = tuple(which)
+        self.dim = len(self.which)
+        z = np.atleast_1d(np.asarray(values, dtype=np.float64))
+        if z.shape != (self.dim,) or not np.all(np.isfinite(z)):
+            raise PolnavError(f"{name}: expected {self.dim} finite angle(s) in radians, got {z.tolist()}")
+        self.z = wrap_angle(z)
+        R = _cov(cov, (self.dim, self.dim), f"{name}: covariance")
+        R = 0.5 * (R + R.T)
+        if not (R[0, 0] > 0 and (self.dim == 1 or R[0, 0] * R[1, 1] - R[0, 1] ** 2 > 0)):
+            raise PolnavError(f"{name}: covariance must be positive definite")
+        self.R = R
+        self.angles = np.ones(self.dim, dtype=bool)
+
+    def predict(self, q) -> NDArray[np.float64]:
+        e = euler_zyx_s(q)
+        return np.array([e[i] for i in self.which])
+
+    def predict_and_jacobian(self, q) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        e = euler_zyx_s(q)
+        r, p = e[0], e[1]
+        sr, cr = math.sin(r), math.cos(r)
+        cp = math.cos(p)
+        if abs(cp) < 1e-6:
+            cp = math.copysign(1e-6, cp)
+        tp = math.sin(p) / cp
+        rows = ((1.0, sr * tp, cr * tp), (0.0, cr, -sr), (0.0, sr / cp, cr / cp))
+        return np.array([e[i] for i in self.which]), np.array([rows[i] for i in self.which])
+
+    def jacobian(self, q) -> NDArray[np.float64]:
+        return self.predict_and_jacobian(q)[1]
+
+    @staticmethod
+    def residual(a, b):
+        return (np.subtract(a, b) + math.pi) % TWO_PI - math.pi
+
+    @staticmethod
+    def mean(zs, w):
+        zs = np.atleast_2d(zs)
+        z0 = zs[0]
+        d = (zs - z0 + math.pi) % TWO_PI - math.pi
+        return wrap_angle(z0 + np.dot(w, d))
+
+
+def heading_model(heading_rad: float, sigma_rad: float) -> EulerModel:
+    """Yaw (ZYX, from north toward east) with standard deviation ``sigma_rad``."""
+    s = float(sigma_rad)
+    if not (math.isfinite(s) and s > 0):
+        raise PolnavError(f"heading: sigma_rad must be a finite number > 0, got {sigma_rad!r}")
+    return EulerModel((2,), [heading_rad], [[s * s]], name="heading")
+
+
+def roll_pitch_model(roll_rad: float, pitch_rad: float, cov) -> EulerModel:
+    """Roll and pitch (ZYX) with their 2x2 covariance (rad^2)."""
+    return EulerModel((0, 1), [roll_rad, pitch_rad], cov, name="roll_pitch")
+
+
+#: down in NED
+DOWN_NED = np.array([0.0, 0.0, 1.0])
+
+
+def gravity_model(acc_m_s2, sigma_rad: float) -> VectorModel:
+    """The accelerometer's gravity direction: at rest it reads the specific force
+    ``f_body = R_nb.T [0, 0, -g]``, so ``-f / |f|`` is the body's view of NED down.
+    ``sigma_rad``: the direction's standard deviation (isotropic in the tangent plane)."""
+    a = np.asarray(acc_m_s2, dtype=np.float64)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise PolnavError(f"gravity: acc_m_s2 must be a finite 3-vector, got {a.tolist()}")
+    s2 = float(sigma_rad) ** 2
+    return VectorModel(-a, DOWN_NED, np.eye(3) * s2, name="gravity")

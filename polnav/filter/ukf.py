@@ -1,0 +1,200 @@
+"""Unscented attitude filter in the USQUE style on :class:`filterpy.kalman.UnscentedKalmanFilter`.
+
+Nominal state: ``q_nb`` (scalar-first Hamilton, body FRD to NED) and the gyro bias ``b``. The
+filterpy state is the 6-vector error ``x = [dtheta, dbias]`` about the nominal, with the same
+right (body-frame) convention as the EKF, ``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``,
+so filterpy's state length equals the covariance size. Sigma points come from
+``MerweScaledSigmaPoints(6, alpha, beta, kappa)``; they are errors about the nominal (the chart is
+the rotation vector), which keeps the weighted mean (Merwe's first weight is negative) a linear
+average in the tangent space, where it is well defined:
+
+- ``fx`` (process): sigma point ``(dtheta_i, dbias_i)`` -> the attitude ``Exp(dtheta_i)`` relative
+  to ``q_hat`` propagated with its own bias, expressed relative to the propagated nominal
+  ``q_hat (x) Exp(w dt)`` (``w = omega - b_hat``):
+  ``dtheta_i' = Log(Exp(-w dt) (x) Exp(dtheta_i) (x) Exp((w - dbias_i) dt))``;
+- ``x_mean_fn`` / ``residual_x`` / ``state_add``: the weighted mean, difference and sum in the
+  chart (rotation-vector part wrapped to norm <= pi);
+- ``hx``: the measurement model of :mod:`polnav.filter.models` at ``q_hat (x) Exp(dtheta_i)``;
+  ``z_mean_fn`` / ``residual_z``: the model's (wrapped angles);
+- after each predict and update the mean error is injected into the nominal and reset to zero.
+
+The unscented transform is filterpy's formula, passed vectorized through its ``UT`` hook.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+from scipy.linalg import cholesky
+
+from polnav.filter.imu_noise import ImuNoise
+from polnav.filter.quaternion import exp_s, log_s, mul_s, normalize_s
+
+__all__ = ["UsqueUKF"]
+
+
+def _wrap_rotvec(d):
+    """Rotation-vector parts (the first 3 of the last axis) of norm > pi replaced by their
+    equivalent of norm < pi."""
+    d = np.asarray(d, dtype=np.float64)
+    th = np.sqrt(np.sum(d[..., :3] * d[..., :3], axis=-1))
+    if np.all(th <= math.pi):
+        return d
+    d = d.copy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(th > math.pi, 1.0 - 2.0 * math.pi / th, 1.0)
+    d[..., :3] *= scale[..., None]
+    return d
+
+
+def residual_x(a, b):
+    """``a - b`` in the error chart (works on stacks of sigma points)."""
+    return _wrap_rotvec(np.subtract(a, b))
+
+
+def state_add(x, dx):
+    """``x + dx`` in the error chart."""
+    return _wrap_rotvec(np.add(x, dx))
+
+
+def x_mean_fn(sigmas, Wm):
+    """Weighted mean of error sigma points: linear in the tangent space (negative weights allowed)."""
+    return np.dot(Wm, sigmas)
+
+
+def robust_sqrt(A):
+    """``U`` with ``U.T @ U = A`` (upper Cholesky factor, as filterpy expects); if ``A`` has lost
+    its positive definiteness to rounding, the symmetric part with its eigenvalues clipped at a
+    tiny floor instead (never an exception in the middle of a flight)."""
+    try:
+        return cholesky(A)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(0.5 * (A + A.T))
+        w = np.maximum(w, 1e-18 * max(1.0, float(np.max(np.abs(w)))))
+        return np.sqrt(w)[:, None] * V.T
+
+
+def _unscented_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_fn=None):
+    """filterpy's unscented transform, vectorized over the sigma points (the ``UT`` hook)."""
+    x = np.dot(Wm, sigmas) if mean_fn is None else mean_fn(sigmas, Wm)
+    y = sigmas - x if residual_fn is None else residual_fn(sigmas, x)
+    P = (y.T * Wc) @ y
+    if noise_cov is not None:
+        P = P + noise_cov
+    return x, P
+
+
+class _Ukf(UnscentedKalmanFilter):
+    """filterpy's UKF with the cross covariance computed in one vectorized step."""
+
+    def cross_variance(self, x, z, sigmas_f, sigmas_h):
+        dx = self.residual_x(sigmas_f, x)
+        dz = self.residual_z(sigmas_h, z)
+        return (dx.T * self.Wc) @ dz
+
+
+class UsqueUKF:
+    """The UKF backend of :class:`polnav.filter.AttitudeFilter` (use that class)."""
+
+    kind = "ukf"
+
+    def __init__(self, noise: ImuNoise, alpha: float = 0.5, beta: float = 2.0, kappa: float = 0.0) -> None:
+        self.noise = noise
+        self.points = MerweScaledSigmaPoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=robust_sqrt)
+        self.kf = _Ukf(
+            dim_x=6,
+            dim_z=2,
+            dt=0.01,
+            hx=None,
+            fx=self._fx,
+            points=self.points,
+            x_mean_fn=x_mean_fn,
+            residual_x=residual_x,
+            state_add=state_add,
+            sqrt_fn=robust_sqrt,
+        )
+        self.q = (1.0, 0.0, 0.0, 0.0)
+        self.b = np.zeros(3)
+        self._Q = np.zeros((6, 6))
+        self._zero = np.zeros(6)
+        self._w = (0.0, 0.0, 0.0)
+        self._dq_conj = (1.0, 0.0, 0.0, 0.0)
+        self._saved = None
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.kf.P
+
+    def reset(self, q, b, P) -> None:
+        self.q = normalize_s(tuple(float(v) for v in q))
+        self.b = np.array(b, dtype=np.float64)
+        self.kf.P = np.array(P, dtype=np.float64)
+        self.kf.x = np.zeros(6)
+
+    def get_state(self):
+        return (self.q, self.b.copy(), self.kf.P.copy())
+
+    def set_state(self, s) -> None:
+        self.q, b, P = s
+        self.b = b.copy()
+        self.kf.P = P.copy()
+        self.kf.x = np.zeros(6)
+
+    # -- propagation ------------------------------------------------------------------------
+    def _fx(self, s, dt):
+        wx, wy, wz = self._w
+        ax, ay, az, dbx, dby, dbz = s.tolist()
+        dq = mul_s(
+            mul_s(self._dq_conj, exp_s(ax, ay, az)),
+            exp_s((wx - dbx) * dt, (wy - dby) * dt, (wz - dbz) * dt),
+        )
+        t = log_s(dq)
+        return np.array((t[0], t[1], t[2], dbx, dby, dbz))
+
+    def predict(self, omega, dt: float) -> None:
+        b = self.b
+        w = (float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2])
+        self._w = w
+        dq = exp_s(w[0] * dt, w[1] * dt, w[2] * dt)
+        self._dq_conj = (dq[0], -dq[1], -dq[2], -dq[3])
+        kf = self.kf
+        kf.Q = self.noise.discrete_q(dt, self._Q)
+        kf.predict(dt=dt, UT=_unscented_transform)
+        self.q = normalize_s(mul_s(self.q, dq))
+        self._inject()
+
+    # -- update -----------------------------------------------------------------------------
+    def update(self, model):
+        """Fuse ``model``; returns ``(nis, y, S)`` with the error injected (see :meth:`restore`)."""
+        kf = self.kf
+        self._saved = (self.q, self.b, kf.P)
+        q = self.q
+        kf.sigmas_f = self.points.sigma_points(self._zero, kf.P)
+        kf.residual_z = model.residual
+        kf.z_mean = model.mean
+        predict = model.predict
+
+        def hx(s):
+            a = s.tolist()
+            return predict(mul_s(q, exp_s(a[0], a[1], a[2])))
+
+        kf.update(model.z, R=model.R, UT=_unscented_transform, hx=hx)
+        y = kf.y
+        nis = float(y @ kf.SI @ y)
+        kf.P = 0.5 * (kf.P + kf.P.T)
+        self._inject()
+        return nis, y, kf.S
+
+    def restore(self) -> None:
+        self.q, self.b, P = self._saved
+        self.kf.P = P
+        self.kf.x = np.zeros(6)
+
+    def _inject(self) -> None:
+        x = self.kf.x
+        if x[0] != 0.0 or x[1] != 0.0 or x[2] != 0.0:
+            self.q = normalize_s(mul_s(self.q, exp_s(float(x[0]), float(x[1]), float(x[2]))))
+        self.b = self.b + x[3:]
+        self.kf.x = np.zeros(6)

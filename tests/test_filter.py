@@ -1,0 +1,366 @@
+"""AttitudeFilter (EKF and UKF): convergence, bias, gating, realignment, latency, consistency.
+
+The truth is a constant-rate rotation (scipy's Rotation, scalar-last, for the truth only);
+tolerances come from the simulated noise and the filters' own covariances."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
+
+from polnav.errors import PolnavError
+from polnav.filter import (
+    AttitudeFilter,
+    FilterHistory,
+    ImuNoise,
+    Observation,
+    run_filter,
+)
+from polnav.filter import quaternion as Q
+
+DEG = math.pi / 180
+G = 9.80665
+SUN_NED = np.array([0.55, 0.35, -0.757])
+SUN_NED = SUN_NED / np.linalg.norm(SUN_NED)
+KINDS = ["ekf", "ukf"]
+
+
+class Truth:
+    """Constant body rate ``w`` from ``q0``; gyro = w + bias + white noise (density ``arw``)."""
+
+    def __init__(self, w=(0.05, -0.03, 0.2), q0=None, bias=(0, 0, 0), arw=0.0, rate=100.0, T=10.0, seed=0):
+        self.rng = np.random.default_rng(seed)
+        self.w = np.asarray(w, float)
+        self.R0 = Rotation.from_euler("ZYX", [0.7, 0.1, -0.05]) if q0 is None else Rotation.from_quat(np.asarray(q0)[[1, 2, 3, 0]])
+        self.bias = np.asarray(bias, float)
+        self.t = np.arange(0.0, T + 1e-9, 1.0 / rate)
+        n = self.t.size
+        self.gyro = self.w + self.bias + arw * math.sqrt(rate) * self.rng.normal(size=(n, 3))
+
+    def R(self, t):
+        return self.R0 * Rotation.from_rotvec(np.outer(np.atleast_1d(t), self.w))
+
+    def q(self, t):
+        return self.R(t).as_quat()[..., [3, 0, 1, 2]].squeeze()
+
+    def acc(self, sigma=0.0):
+        f = self.R(self.t).inv().apply([0.0, 0.0, -G])
+        return f + sigma * self.rng.normal(size=f.shape)
+
+    def sun_obs(self, every=0.1, sigma=0.0, latency=0.0, offset=0.0, t0=0.0, cov_sigma=None):
+        """Sun vectors with tangent noise ``sigma`` (rad), stated covariance ``cov_sigma``
+        (default ``sigma``, at least 1e-4 rad) in the tangent plane (rank 2)."""
+        cs = max(sigma, 1e-4) if cov_sigma is None else cov_sigma
+        out = []
+        for tk in np.arange(t0 + offset, self.t[-1] - latency, every):
+            m = self.R(tk).inv().apply(SUN_NED)[0]
+            P = np.eye(3) - np.outer(m, m)
+            if sigma > 0:
+                m = m + sigma * (P @ self.rng.normal(size=3))
+                m /= np.linalg.norm(m)
+            out.append(Observation(t=tk, kind="sun", z=m, cov=cs**2 * P, ref=SUN_NED, t_arrival=tk + latency))
+        return out
+
+
+def att_err(q_est, q_true):
+    """Body-frame error dtheta with q_true = q_est (x) Exp(dtheta)."""
+    return Q.to_rotvec(Q.multiply(Q.conjugate(q_est), q_true))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_zero_noise_converges_to_the_truth(kind):
+    tr = Truth(T=10.0)
+    q0 = Q.multiply(tr.q(0.0), Q.from_rotvec([2 * DEG, -3 * DEG, 4 * DEG]))
+    # exact data, but stated noise of a good compass (0.05 deg) and a near-perfect gyro
+    kw = {"gyro_noise": 1e-6, "gyro_bias_walk": 1e-8, "gravity_sigma_rad": 0.002, "gravity_rate_tol": 10.0}
+    h = run_filter(tr.t, tr.gyro, tr.acc(), tr.sun_obs(cov_sigma=0.05 * DEG), kind=kind, q_nb0=q0, **kw)
+    err = np.linalg.norm(att_err(h.q_nb, tr.q(h.t)), axis=-1)
+    # from 5.4 deg to the truth: below 0.002 deg (no noise; the limit is the truth itself)
+    assert err[-1] < 0.002 * DEG
+    assert np.all(np.abs(h.gyro_bias[-1]) < 0.005 * DEG)
+    assert h.health["sun_rejected"] == 0 and h.health["sun_accepted"] > 90
+    assert np.allclose(np.linalg.norm(h.q_nb, axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_initializes_from_the_first_sun_vector_and_gravity(kind):
+    tr = Truth(T=2.0)
+    h = run_filter(tr.t, tr.gyro, tr.acc(), tr.sun_obs(), kind=kind)
+    assert h.health["init_source"] == "gravity+sun"
+    assert np.linalg.norm(att_err(h.q_nb[-1], tr.q(tr.t[-1]))) < 0.05 * DEG
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_constant_gyro_bias_is_estimated_within_its_covariance(kind):
+    imu = ImuNoise.preset("icm-42688-p")
+    bias = np.full(3, 0.5 * DEG)
+    tr = Truth(w=(0.1, -0.2, 0.3), bias=bias, arw=imu.gyro_noise, rate=200.0, T=40.0, seed=1)
+    sig_sun = 0.2 * DEG
+    obs = tr.sun_obs(every=0.1, sigma=sig_sun)
+    h = run_filter(tr.t, tr.gyro, tr.acc(sigma=0.02), obs, kind=kind, q_nb0=tr.q(0.0), imu=imu, record_every=10)
+    b_sig = np.sqrt(np.diag(h.P[-1])[3:])
+    err = h.gyro_bias[-1] - bias
+    assert np.all(np.abs(err) < 4 * b_sig), (err / DEG, b_sig / DEG)
+    assert np.all(b_sig < 0.05 * DEG)  # it did learn: from the 1 deg/s prior to a few 0.01 deg/s
+    a_sig = np.sqrt(np.diag(h.P[-1])[:3])
+    assert np.all(np.abs(att_err(h.q_nb[-1], tr.q(h.t[-1]))) < 4 * a_sig)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_gating_rejects_outliers_and_counts_them(kind):
+    tr = Truth(T=6.0, seed=2)
+    obs = tr.sun_obs(sigma=0.3 * DEG)
+    bad = set(range(5, len(obs), 7))
+    for i in bad:  # a 20-degree wrong sun vector (e.g. a cloud edge)
+        o = obs[i]
+        z = Rotation.from_rotvec([0, 0, 20 * DEG]).apply(o.z)
+        obs[i] = Observation(t=o.t, kind="sun", z=z, cov=o.cov, ref=o.ref)
+    h = run_filter(tr.t, tr.gyro, tr.acc(), obs, kind=kind, q_nb0=tr.q(0.0))
+    ht = run_filter(tr.t, tr.gyro, tr.acc(), [o for i, o in enumerate(obs) if i not in bad], kind=kind, q_nb0=tr.q(0.0))
+    assert h.health["sun_rejected"] == len(bad)
+    assert h.health["realignments"] == 0
+    sun = h.innovations("sun")
+    assert np.all(sun["test_ratio"][~sun["accepted"]] > 1) and np.all(sun["test_ratio"][sun["accepted"]] <= 1)
+    # the outliers did not move the state: same as without them
+    assert np.linalg.norm(att_err(h.q_nb[-1], ht.q_nb[-1])) < 1e-6
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_realignment_after_persistent_rejection(kind):
+    tr = Truth(T=8.0, seed=3)
+    wrong = Q.multiply(Q.from_rotvec([0, 0, 60 * DEG]), tr.q(0.0))  # heading off by 60 deg
+    f = AttitudeFilter(kind, init_attitude_sigma_deg=1.0, realign_after=5, history_every=1)
+    f.initialize(wrong, t=0.0)
+    obs = iter(tr.sun_obs(sigma=0.2 * DEG))
+    o = next(obs)
+    acc = tr.acc(sigma=0.02)
+    for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
+        f.predict(g, ti)
+        if i % 5 == 0:
+            f.update_gravity(acc[i], ti)
+        while o is not None and o.t <= ti:
+            f.update(o)
+            o = next(obs, None)
+    hl = f.health
+    assert hl["realignments"] == 1
+    assert hl["sun_rejected"] >= 5
+    assert np.linalg.norm(att_err(f.q_nb, tr.q(tr.t[-1]))) < 1.0 * DEG
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_delayed_observation_is_fused_at_its_own_time(kind):
+    """Sun vectors 200 ms late (fused at their own time by replay) give the zero-latency result."""
+    tr = Truth(T=6.0, rate=200.0, seed=4, arw=0.01 * DEG, bias=(0.2 * DEG, 0, 0))
+    acc = tr.acc(sigma=0.05)
+    late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
+    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
+    kw = {"kind": kind, "q_nb0": tr.q(0.0), "gravity_rate_hz": 50.0}
+    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
+    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
+    n = len(late)
+    assert h1.health["delayed"] == n and h1.health["too_old"] == 0 and h1.health["sun_accepted"] == n
+    # the last observation arrived 0.2 s before the end: both runs fused the same data
+    err = att_err(h1.q_nb[-1], h0.q_nb[-1])
+    sig = np.sqrt(np.diag(h1.P[-1])[:3])
+    assert np.all(np.abs(err) < 1e-6 * sig), (err / DEG, sig / DEG)
+    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
+    assert np.allclose(h1.gyro_bias[-1], h0.gyro_bias[-1], atol=1e-6 * np.sqrt(h1.P[-1][3, 3]))
+    # the same observations at their own times: the same innovations
+    s0, s1 = h0.innovations("sun"), h1.innovations("sun")
+    assert np.allclose(s1["innov_t"], s0["innov_t"])
+    assert np.allclose(s1["innov"][:, :2], s0["innov"][:, :2], atol=1e-9)
+    # and the states recorded while the late ones were waiting differed (latency mattered)
+    assert np.abs(h1.q_nb - h0.q_nb).max() > 1e-6
+
+
+def test_observation_older_than_the_horizon_is_rejected_and_counted():
+    tr = Truth(T=2.0)
+    f = AttitudeFilter("ekf", max_delay_s=0.3)
+    f.initialize(tr.q(0.0), t=0.0)
+    for ti, g in zip(tr.t, tr.gyro):
+        f.predict(g, ti)
+    old = tr.sun_obs(t0=1.5, every=1.0)[0]  # stamped 0.5 s ago
+    assert not f.update(old)
+    assert f.health["too_old"] == 1 and f.health["sun_rejected"] == 1
+    ok = tr.sun_obs(t0=1.8, every=1.0)[0]  # 0.2 s ago
+    assert f.update(ok) and f.health["delayed"] == 1
+
+
+def test_both_filters_agree_within_their_covariances():
+    imu = ImuNoise.preset("bmi088")
+    tr = Truth(w=(0.2, 0.1, -0.3), bias=(0.3 * DEG, -0.2 * DEG, 0.1 * DEG), arw=imu.gyro_noise, rate=100.0, T=15.0, seed=5)
+    obs = tr.sun_obs(sigma=0.5 * DEG)
+    acc = tr.acc(sigma=0.05)
+    he = run_filter(tr.t, tr.gyro, acc, obs, kind="ekf", imu=imu)
+    hu = run_filter(tr.t, tr.gyro, acc, obs, kind="ukf", imu=imu)
+    for k in (len(he) // 3, -1):
+        d = att_err(he.q_nb[k], hu.q_nb[k])
+        sig = np.sqrt(np.diag(he.P[k])[:3])
+        assert np.all(np.abs(d) < 0.5 * sig), (k, d / DEG, sig / DEG)
+        assert np.all(np.abs(he.gyro_bias[k] - hu.gyro_bias[k]) < 0.5 * np.sqrt(np.diag(he.P[k])[3:]))
+        assert np.allclose(np.diag(he.P[k]), np.diag(hu.P[k]), rtol=0.3)
+
+
+@pytest.mark.parametrize("kind,runs", [("ekf", 30), ("ukf", 10)])
+def test_nees_over_a_short_monte_carlo_is_in_the_chi2_band(kind, runs):
+    imu = ImuNoise(gyro_noise=0.02 * DEG, gyro_bias_walk=1e-7)
+    P0 = np.diag([(3 * DEG) ** 2] * 3 + [(0.3 * DEG) ** 2] * 3)
+    rng = np.random.default_rng(6)
+    nees = []
+    for r in range(runs):
+        e0 = rng.multivariate_normal(np.zeros(6), P0)
+        tr = Truth(w=(0.1, 0.05, 0.2), bias=e0[3:], arw=imu.gyro_noise, rate=100.0, T=5.0, seed=100 + r)
+        q_hat0 = Q.multiply(tr.q(0.0), Q.conjugate(Q.from_rotvec(e0[:3])))  # q_true = q_hat (x) Exp(e0)
+        # the filter told the true noise: white gyro noise, 1 deg sun, 0.02 rad gravity
+        # direction (the adaptive inflation, meant for manoeuvres, switched off)
+        f = AttitudeFilter(
+            kind,
+            imu=imu,
+            init_attitude_sigma_deg=3.0,
+            init_bias_sigma_deg_s=0.3,
+            gravity_sigma_rad=0.02,
+            gravity_rate_tol=1e3,
+            gravity_acc_tol=1e3,
+        )
+        f.initialize(q_hat0, t=0.0)
+        obs = iter(tr.sun_obs(every=0.2, sigma=1.0 * DEG))
+        acc = tr.acc(sigma=0.02 * G)
+        o = next(obs)
+        for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
+            f.predict(g, ti)
+            if i % 10 == 0:
+                f.update_gravity(acc[i], ti)
+            while o is not None and o.t <= ti:
+                f.update(o)
+                o = next(obs, None)
+        e = np.concatenate([att_err(f.q_nb, tr.q(tr.t[-1])), tr.bias - f.gyro_bias])
+        nees.append(float(e @ np.linalg.solve(f.P, e)))
+    lo, hi = chi2.ppf([0.001, 0.999], 6 * runs) / runs
+    assert lo < np.mean(nees) < hi, (np.mean(nees), lo, hi)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_heading_and_roll_pitch_updates(kind):
+    tr = Truth(w=(0.0, 0.0, 0.3), T=5.0, seed=7)
+    f = AttitudeFilter(kind, init_attitude_sigma_deg=5.0)
+    f.initialize(Q.multiply(tr.q(0.0), Q.from_rotvec([2 * DEG, 2 * DEG, -3 * DEG])), t=0.0)
+    for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
+        f.predict(g, ti)
+        if i % 10 == 0:
+            r, p, y = Q.to_euler_zyx(tr.q(ti))
+            assert f.update_heading(float(y), 0.1 * DEG, ti)
+            assert f.update_roll_pitch(float(r), float(p), np.eye(2) * (0.1 * DEG) ** 2, ti)
+    assert np.linalg.norm(att_err(f.q_nb, tr.q(tr.t[-1]))) < 0.05 * DEG
+    # a heading across the +-180 deg cut is a small residual, not a 360 deg one
+    f2 = AttitudeFilter(kind)
+    f2.initialize(Q.from_euler_zyx(0.0, 0.0, math.radians(179.5)), t=0.0)
+    assert f2.update_heading(math.radians(-179.5), 1 * DEG, 0.0)
+    assert abs(f2.euler_deg[2]) > 179.0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_magnetometer_update(kind):
+    tr = Truth(T=3.0)
+    mag_ned = np.array([0.2, 0.02, 0.45])
+    # the truth turns in place (no centripetal acceleration): no turn-rate inflation of gravity
+    f = AttitudeFilter(kind, gravity_rate_tol=10.0)
+    f.initialize(Q.multiply(tr.q(0.0), Q.from_rotvec([0, 0, 3 * DEG])), t=0.0)
+    acc = tr.acc()
+    for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
+        f.predict(g, ti)
+        if i % 5 == 0:
+            f.update_gravity(acc[i], ti)
+            m = tr.R(ti).inv().apply(mag_ned)[0]
+            assert f.update_mag(m, mag_ned, np.eye(3) * 1e-6, ti)
+    assert np.linalg.norm(att_err(f.q_nb, tr.q(tr.t[-1]))) < 0.1 * DEG
+
+
+def test_gravity_noise_adapts_and_far_from_1g_is_skipped():
+    f = AttitudeFilter("ekf", history_every=1)
+    f.initialize([1, 0, 0, 0], t=0.0)
+    f.predict([0, 0, 0], 0.01)
+    assert f.update_gravity([0, 0, -G], 0.01)
+    f.predict([0, 0, 1.0], 0.02)  # turning at 1 rad/s
+    assert f.update_gravity([0, 0, -G], 0.02)
+    assert not f.update_gravity([0, 0, -2 * G], 0.02)
+    assert f.health["gravity_skipped"] == 1
+    var = f.history.innovations("gravity")["innov_var"][:, 0]
+    assert var[1] > 10 * var[0]
+
+
+def test_predict_before_init_backwards_time_and_bad_inputs():
+    f = AttitudeFilter()
+    f.predict([0.1, 0, 0], 0.0)
+    f.predict([0.1, 0, 0], 0.01)
+    assert f.health["predict_before_init"] == 2 and not f.health["initialized"]
+    assert np.all(np.isnan(f.q_nb))
+    f.initialize([1, 0, 0, 0])
+    f.predict([0.1, 0, 0], 0.02)
+    f.predict([0.1, 0, 0], 0.02)  # repeated
+    f.predict([0.1, 0, 0], 0.015)  # backwards
+    assert f.health["time_not_increasing"] == 2 and f.health["predicts"] == 1
+    assert np.isclose(f.euler_deg[0], math.degrees(0.1 * 0.01))
+    for bad in ([0, 0], [np.nan, 0, 0], "abc"):
+        with pytest.raises(PolnavError):
+            f.predict(bad, 1.0)
+    with pytest.raises(PolnavError):
+        f.predict([0, 0, 0], float("nan"))
+    with pytest.raises(PolnavError):
+        f.update_sun([0, 0, 1], [0, 0, 1], np.eye(2), 1.0)
+    with pytest.raises(PolnavError):
+        f.update_sun([0, 0, np.inf], [0, 0, 1], np.eye(3), 1.0)
+    with pytest.raises(PolnavError):
+        f.update_heading(0.0, -1.0, 1.0)
+    with pytest.raises(PolnavError):
+        f.initialize([1, 0, 0])
+    with pytest.raises(PolnavError):
+        AttitudeFilter("kalman")
+    with pytest.raises(PolnavError):
+        run_filter(np.arange(3.0), np.zeros((3, 2)))
+    with pytest.raises(PolnavError):
+        f.update("sun")
+
+
+def test_gate_sigma_and_history_export():
+    tr = Truth(T=2.0)
+    h = run_filter(tr.t, tr.gyro, tr.acc(), tr.sun_obs(), q_nb0=tr.q(0.0), record_every=2, gate_sigma=5.0)
+    assert isinstance(h, FilterHistory)
+    a = h.to_arrays()
+    n = len(h)
+    assert a["t"].shape == (n,) and a["q_nb"].shape == (n, 4) and a["P"].shape == (n, 6, 6)
+    assert a["euler_deg"].shape == (n, 3) and a["gyro_bias"].shape == (n, 3)
+    m = a["innov_t"].size
+    assert a["innov"].shape == (m, 3) and a["test_ratio"].shape == (m,) and a["accepted"].dtype == bool
+    assert set(a["innov_kind"]) == {"sun", "gravity"}
+    assert np.all(np.isnan(a["innov"][:, 2]))  # vector innovations are 2-D (tangent plane)
+    f = AttitudeFilter(gate_sigma=3.0)
+    assert np.isclose(f._gate[1], 9.0)
+
+
+def test_heading_realignment_and_init_from_roll_pitch_and_heading():
+    f = AttitudeFilter("ekf", realign_after=3, init_attitude_sigma_deg=2.0)
+    f.update_roll_pitch(0.1, -0.05, np.eye(2) * 1e-4, 0.0)
+    assert not f.health["initialized"]
+    assert f.update_heading(math.radians(30.0), 0.01, 0.0)
+    assert f.health["init_source"] == "roll_pitch+heading"
+    assert np.allclose(f.euler_deg, np.degrees([0.1, -0.05, math.radians(30.0)]), atol=1e-9)
+    # the compass now says 120 deg, again and again: realign after 3 rejections
+    results = [f.update_heading(math.radians(120.0), 0.01, 0.0) for _ in range(3)]
+    assert results == [False, False, False]
+    assert f.health["realignments"] == 1 and f.health["heading_rejected"] == 3
+    assert np.isclose(f.euler_deg[2], 120.0) and np.isclose(f.euler_deg[0], math.degrees(0.1))
+    assert np.allclose(np.sqrt(np.diag(f.P)[:3]), 2.0 * DEG)
+    assert f.update_heading(math.radians(120.5), 0.01, 0.0)
+
+
+def test_triad_recovers_the_attitude():
+    from polnav.filter import triad
+
+    q = Rotation.from_euler("ZYX", [2.0, 0.3, -0.4]).as_quat()[[3, 0, 1, 2]]
+    down, sun = np.array([0, 0, 1.0]), SUN_NED
+    qe = triad(Q.rotate_inverse(q, down), down, Q.rotate_inverse(q, sun), sun)
+    assert abs(abs(qe @ q) - 1) < 1e-12
+    with pytest.raises(PolnavError):
+        triad(down, down, down, down)

@@ -1,0 +1,160 @@
+"""Measurement models (Jacobians against finite differences), the tangent basis, angle wrapping
+and the IMU noise conversions."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.spatial.transform import Rotation
+
+from polnav.errors import PolnavError
+from polnav.filter import IMU_PRESETS, ImuNoise
+from polnav.filter import quaternion as Q
+from polnav.filter.models import (
+    EulerModel,
+    VectorModel,
+    gravity_model,
+    heading_model,
+    roll_pitch_model,
+    tangent_basis,
+    wrap_angle,
+)
+
+rng = np.random.default_rng(7)
+
+
+def random_q(n):
+    return Rotation.random(n, random_state=int(rng.integers(1 << 30))).as_quat()[:, [3, 0, 1, 2]]
+
+
+def numeric_jacobian(model, q, eps=1e-6):
+    """d h(q (x) Exp(dtheta)) / d dtheta by central differences, residuals wrapped."""
+    cols = []
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = eps
+        hp = model.predict(tuple(Q.multiply(q, Q.from_rotvec(d))))
+        hm = model.predict(tuple(Q.multiply(q, Q.from_rotvec(-d))))
+        cols.append(model.residual(hp, hm) / (2 * eps))
+    return np.column_stack(cols)
+
+
+def test_tangent_basis_is_orthonormal_and_perpendicular():
+    for m in list(np.eye(3)) + list(rng.normal(size=(50, 3))):
+        m = m / np.linalg.norm(m)
+        T = tangent_basis(m)
+        assert np.allclose(T.T @ T, np.eye(2), atol=1e-12)
+        assert np.allclose(m @ T, 0, atol=1e-12)
+        assert np.isclose(np.linalg.det(np.column_stack([m, T])), 1.0)
+
+
+def test_vector_model_jacobian_matches_finite_differences():
+    for q in random_q(30):
+        ref = rng.normal(size=3)
+        meas = Q.rotate_inverse(q, ref)
+        m = VectorModel(meas, ref, np.eye(3) * 1e-4)
+        h, H = m.predict_and_jacobian(tuple(q))
+        assert np.allclose(h, 0, atol=1e-12) and np.allclose(h, m.predict(tuple(q)))
+        assert np.allclose(H, numeric_jacobian(m, q), atol=1e-7)
+        assert np.allclose(H, m.jacobian(tuple(q)))
+        # off the measurement the Jacobian stays the one at the measurement: it differs from
+        # the local derivative to first order in the angle between prediction and measurement
+        q_off = Q.multiply(q, Q.from_rotvec(0.01 * rng.normal(size=3)))
+        assert np.abs(m.jacobian(tuple(q_off)) - numeric_jacobian(m, q_off)).max() < 0.1
+
+
+def test_vector_model_residual_is_the_exact_perpendicular_error():
+    """q_true = q_hat (x) Exp(d) with d perpendicular to the measured vector: z - h(q_hat) = T.T d,
+    exactly, even for large d; rotations about the measured vector are unobserved (H m = 0)."""
+    for q in random_q(10):
+        ref = rng.normal(size=3)
+        meas = Q.rotate_inverse(q, ref)
+        m = VectorModel(meas, ref, np.eye(3) * 1e-4)
+        d = m.T @ rng.normal(size=2) * 0.3
+        q_hat = Q.multiply(q, Q.conjugate(Q.from_rotvec(d)))
+        y = m.residual(m.z, m.predict(tuple(q_hat)))
+        assert np.allclose(y, m.T.T @ d, atol=1e-12)
+        assert np.allclose(m.jacobian(tuple(q)) @ m.m, 0, atol=1e-14)
+
+
+def test_vector_model_noise_maps_to_the_rotation_space():
+    meas = np.array([0.0, 0.0, 1.0])
+    m0 = VectorModel(meas, [0, 0, 1.0], np.eye(3))
+    t1, t2 = m0.T[:, 0], m0.T[:, 1]
+    C = 4e-4 * np.outer(t1, t1) + 1e-4 * np.outer(t2, t2)  # noisier along t1
+    m = VectorModel(meas, [0, 0, 1.0], C)
+    # a displacement along t1 is a rotation about m x t1 = t2
+    assert np.allclose(m.R, np.diag([1e-4, 4e-4]))
+
+
+@pytest.mark.parametrize("which", [(2,), (0, 1), (0, 1, 2)])
+def test_euler_jacobian_matches_finite_differences(which):
+    for q in random_q(40):
+        _, p, _ = Q.to_euler_zyx(q)
+        if abs(p) > 1.4:
+            continue
+        m = EulerModel(which, np.zeros(len(which)), np.eye(len(which)))
+        _, H = m.predict_and_jacobian(tuple(q))
+        assert np.allclose(H, numeric_jacobian(m, q), atol=1e-6)
+
+
+def test_heading_residual_wraps_and_mean_handles_negative_weights():
+    m = heading_model(math.radians(179.0), 0.01)
+    assert np.isclose(m.residual(m.z, np.array([math.radians(-179.0)]))[0], math.radians(-2.0))
+    assert np.isclose(wrap_angle(3 * math.pi), -math.pi)
+    zs = np.array([[math.pi - 0.01], [-math.pi + 0.01], [math.pi - 0.03]])
+    w = np.array([-1.0, 1.0, 1.0])
+    mean = m.mean(zs, w)
+    assert np.isclose(m.residual(mean, np.array([-math.pi + 0.03]))[0], -0.04, atol=1e-12)
+
+
+def test_roll_pitch_and_gravity_models():
+    r, p, y = 0.3, -0.2, 1.0
+    q = tuple(Q.from_euler_zyx(r, p, y))
+    m = roll_pitch_model(r, p, np.eye(2) * 1e-4)
+    assert np.allclose(m.predict(q), [r, p])
+    acc = -9.81 * Q.rotate_inverse(q, [0, 0, 1.0])  # specific force at rest
+    g = gravity_model(acc, 0.01)
+    assert np.allclose(g.predict(q), 0, atol=1e-12)
+    assert np.allclose(g.R, 1e-4 * np.eye(2))
+    with pytest.raises(PolnavError):
+        heading_model(0.0, 0.0)
+    with pytest.raises(PolnavError):
+        roll_pitch_model(0.0, 0.0, [[1.0, 2.0], [2.0, 1.0]])
+
+
+def test_imu_noise_units_and_presets():
+    icm = IMU_PRESETS["icm-42688-p"]
+    assert np.isclose(icm.gyro_noise, math.radians(0.0028))
+    bmi = ImuNoise.preset("BMI088")
+    assert np.isclose(bmi.gyro_noise, math.radians(0.014))
+    assert bmi.source and icm.source
+    # 1 deg/sqrt(h) ARW = 1/60 deg/s/sqrt(Hz)
+    a = ImuNoise.from_datasheet(gyro_arw_deg_rth=0.6, bias_walk_dps_rts=1e-3)
+    assert np.isclose(a.gyro_noise, math.radians(0.01))
+    assert np.isclose(a.gyro_bias_walk, math.radians(1e-3))
+    b = ImuNoise.from_datasheet(gyro_noise_dps_rthz=0.01, bias_instability_deg_h=3.6, bias_tau_s=200.0, bias_safety=1.0)
+    assert np.isclose(b.gyro_bias_walk, math.radians(1e-3) * math.sqrt(2 / 200.0))
+    with pytest.raises(PolnavError):
+        ImuNoise.preset("nope")
+    with pytest.raises(PolnavError):
+        ImuNoise.from_datasheet(bias_walk_dps_rts=1e-3)
+    with pytest.raises(PolnavError):
+        ImuNoise(gyro_noise=-1.0, gyro_bias_walk=0.0)
+
+
+def test_discrete_q_matches_van_loan():
+    """Q of the error state [dtheta, dbias] (Phi_tb = -dt I, w = 0) by Van Loan's method."""
+    n = ImuNoise(gyro_noise=0.02, gyro_bias_walk=0.005)
+    dt = 0.7
+    F = np.zeros((6, 6))
+    F[:3, 3:] = -np.eye(3)
+    Qc = np.diag([n.gyro_noise**2] * 3 + [n.gyro_bias_walk**2] * 3)
+    M = np.zeros((12, 12))
+    M[:6, :6] = -F
+    M[:6, 6:] = Qc
+    M[6:, 6:] = F.T
+    E = expm(M * dt)
+    Qd = E[6:, 6:].T @ E[:6, 6:]
+    assert np.allclose(n.discrete_q(dt), Qd, atol=1e-14)
