@@ -16,13 +16,20 @@ Frames and conventions (CONVENTIONS.md): NED world, FRD body, ``R_nb`` body to N
 (``q_nb``). Times ``t`` are seconds on the IMU clock from the flight's start; the flight's
 absolute start is ``Flight.start_time_s`` (POSIX, UTC), used for the ephemeris.
 
-**Body rate definition.** ``omega_body[k]`` is the constant body rate that carries ``q_nb[k]``
-exactly to ``q_nb[k + 1]`` (``R_nb[k + 1] = R_nb[k] expm([omega_body[k] dt]x)``): the sample's
-delta angle over ``dt``, as a delta-angle IMU (PX4, ArduPilot) integrates it. Integrating the
-true rates with that rule reproduces the attitude to rounding (1e-12 rad over a minute), and
-:meth:`Flight.q_at` interpolates the attitude between samples consistently with it. It differs
-from the instantaneous rate at ``t[k]`` by about ``dt / 2`` times the angular acceleration.
-The specific force ``f_body[k]`` is the instantaneous one at ``t[k]``.
+**Body rate definition.** ``omega_body[k]`` (and ``gyro_meas[k]``) is the rate over the
+interval ``(t[k - 1], t[k]]`` that ENDS at its timestamp: the constant body rate that carries
+``q_nb[k - 1]`` exactly to ``q_nb[k]`` (``R_nb[k] = R_nb[k - 1] expm([omega_body[k] dt]x)``), the
+sample's delta angle over ``dt`` divided by ``dt``. This is how delta-angle IMUs stamp their
+samples (PX4 ``sensor_combined`` / ``vehicle_imu``, ArduPilot: at the end of the interval
+integrated) and how the filter consumes them (:meth:`polnav.filter.attitude.AttitudeFilter.predict`
+holds a sample over ``(t_previous, t]``). The time origin is the first sample: ``t[0] = 0`` and
+``omega_body[0]`` covers ``(-dt, 0]`` (the trajectory is also generated at ``t = -dt`` for it).
+Integrating the true rates with ``q[k + 1] = q[k] (x) exp(omega_body[k + 1] dt)`` reproduces the
+attitude to rounding (1e-12 rad over a minute), and :meth:`Flight.q_at` interpolates the attitude
+between samples ``k`` and ``k + 1`` at the constant rate ``omega_body[k + 1]``, consistently with
+it. The delta-angle rate differs from the instantaneous rate at ``t[k]`` by about ``-dt / 2``
+times the angular acceleration (it is the instantaneous rate at the interval's midpoint, to
+``O(dt^2)``). The specific force ``f_body[k]`` is the instantaneous one at ``t[k]``.
 
 **Kinematics.** The airframe flies at constant airspeed ``speed_m_s`` along its body x axis
 (no angle of attack, no sideslip, no wind), so ``v_ned = V R_nb e_x`` and
@@ -200,7 +207,9 @@ class Flight:
 
     Truth: ``t`` (n,) s from the start; ``q_nb`` (n, 4) scalar-first body->NED; ``roll``,
     ``pitch``, ``yaw`` (n,) rad (ZYX, yaw unwrapped, continuous); ``omega_body`` (n, 3) rad/s
-    (the delta-angle rate over ``[t[k], t[k+1]]``, see the module docstring); ``f_body`` (n, 3)
+    (the delta-angle rate over ``(t[k-1], t[k]]``, stamped at the end of its interval as a PX4 /
+    ArduPilot delta-angle IMU does; ``omega_body[0]`` covers ``(-dt, 0]``; see the module
+    docstring); ``gyro_meas`` follows the same convention; ``f_body`` (n, 3)
     m/s^2 the rigid-body specific force ``R_nb^T (a_ned - g_ned)`` at ``t[k]``;
     ``vibration_body`` (n, 3) m/s^2 the airframe vibration the accelerometer also feels;
     ``vel_ned``, ``pos_ned``, ``acc_ned`` (n, 3) (position from the start point, m).
@@ -254,14 +263,17 @@ class Flight:
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
         if not np.all(np.isfinite(t)) or t.min() < self.t[0] or t.max() > self.t[-1]:
             raise PolnavError(f"times must lie in the flight, [{self.t[0]}, {self.t[-1]}] s")
-        k = np.clip(np.floor((t - self.t[0]) * self.imu_rate_hz + 1e-9).astype(np.int64), 0, self.n - 1)
+        # the sample at or before each time (the last interval closes at t[-1]); between samples
+        # k and k + 1 the rate is omega_body[k + 1], the delta-angle rate over (t[k], t[k + 1]]
+        k = np.clip(np.floor((t - self.t[0]) * self.imu_rate_hz + 1e-9).astype(np.int64), 0, self.n - 2)
         tau = t - self.t[k]
         base = Rotation.from_quat(self.q_nb[k][:, [1, 2, 3, 0]])
-        return base * Rotation.from_rotvec(self.omega_body[k] * tau[:, None])
+        return base * Rotation.from_rotvec(self.omega_body[k + 1] * tau[:, None])
 
     def q_at(self, t: ArrayLike) -> NDArray[np.float64]:
         """Scalar-first ``q_nb`` at times ``t`` (s, within the flight), shape ``(m, 4)``: the
-        sample before each time advanced at its constant ``omega_body`` (exact for the model)."""
+        sample ``k`` at or before each time advanced at the constant rate of the interval it lies
+        in, ``omega_body[k + 1]`` (exact for the model)."""
         q = self._rotation_at(t).as_quat()[:, [3, 0, 1, 2]]
         return q * np.where(q[:, :1] < 0, -1.0, 1.0)
 
@@ -450,19 +462,21 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
             else _number("initial_yaw_deg", initial_yaw_deg, -360.0, 360.0)) * _DEG
     segs = _plan(n / rate, plan_rng, max_bank, max_pitch, level_start)
 
-    # n + 1 attitude samples: the last one closes the last sample's delta angle
-    tt = np.arange(n + 1) / rate
+    # n + 1 attitude points tt = -dt, 0, dt, ..., (n - 1) dt: the samples are tt[1:] (t[0] = 0)
+    # and the point at -dt opens the first sample's delta angle, over (-dt, 0] (module docstring)
+    tt = (np.arange(n + 1) - 1.0) / rate
     roll, roll_dot = _profile(tt, segs, "roll_deg", roll_rate)
     pitch, pitch_dot = _profile(tt, segs, "pitch_deg", pitch_rate)
     tr, cp = np.tan(roll), np.cos(pitch)
     yaw_dot = GRAVITY_M_S2 * tr / speed + pitch_dot * tr / cp
-    yaw = yaw0 + np.concatenate([[0.0], np.cumsum(0.5 * (yaw_dot[1:] + yaw_dot[:-1]) / rate)])
+    yaw = np.concatenate([[0.0], np.cumsum(0.5 * (yaw_dot[1:] + yaw_dot[:-1]) / rate)])
+    yaw = yaw0 + yaw - yaw[1]  # initial_yaw_deg is the yaw at t = 0
 
     rot = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll]))
-    omega = (rot[:-1].inv() * rot[1:]).as_rotvec() * rate
-    rot = rot[:-1]
-    roll, pitch, yaw = roll[:-1], pitch[:-1], yaw[:-1]
-    roll_dot, pitch_dot, yaw_dot = roll_dot[:-1], pitch_dot[:-1], yaw_dot[:-1]
+    omega = (rot[:-1].inv() * rot[1:]).as_rotvec() * rate  # omega[k]: tt[k] -> tt[k + 1] = t[k]
+    rot = rot[1:]
+    roll, pitch, yaw = roll[1:], pitch[1:], yaw[1:]
+    roll_dot, pitch_dot, yaw_dot = roll_dot[1:], pitch_dot[1:], yaw_dot[1:]
     sr, cr, sp, cp = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
     # instantaneous body rate (ZYX kinematics) for the specific force at t[k]
     w_inst = np.column_stack([roll_dot - yaw_dot * sp, pitch_dot * cr + yaw_dot * sr * cp,
@@ -493,7 +507,7 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
                   -imu.accel_range, imu.accel_range)
     q = rot.as_quat()[:, [3, 0, 1, 2]]
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
-    return Flight(t=tt[:-1], q_nb=q, roll=roll, pitch=pitch, yaw=yaw, omega_body=omega, f_body=f_body,
+    return Flight(t=tt[1:], q_nb=q, roll=roll, pitch=pitch, yaw=yaw, omega_body=omega, f_body=f_body,
                   vibration_body=vibration, vel_ned=vel, pos_ned=pos, acc_ned=acc_ned, gyro_meas=gyro,
                   acc_meas=acc, gyro_bias_true=gb, acc_bias_true=ab, imu=imu, imu_rate_hz=rate, speed_m_s=speed,
                   start_time_s=t0, lat_deg=lat, lon_deg=lon, alt_m=alt, seed=int(seed), segments=tuple(segs))

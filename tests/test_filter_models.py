@@ -158,3 +158,16 @@ def test_discrete_q_matches_van_loan():
     E = expm(M * dt)
     Qd = E[6:, 6:].T @ E[:6, 6:]
     assert np.allclose(n.discrete_q(dt), Qd, atol=1e-14)
+
+
+def test_sensitivity_error_adds_rate_proportional_attitude_noise():
+    """A sensitivity error s at a rate |w| adds the white-rate variance (s |w|)^2 dt tau."""
+    from polnav.filter.imu_noise import SCALE_TAU_S
+
+    n = ImuNoise(gyro_noise=0.02, gyro_bias_walk=0.005, gyro_scale_sigma=0.01)
+    dt, w = 0.01, 6.0
+    extra = n.discrete_q(dt, rate_rad_s=w) - n.discrete_q(dt)
+    assert np.allclose(np.diag(extra)[:3], (0.01 * w) ** 2 * dt * SCALE_TAU_S)
+    assert np.allclose(extra[3:], 0.0) and np.allclose(extra[:3, 3:], 0.0)
+    assert ImuNoise.from_datasheet(gyro_noise_dps_rthz=0.01, bias_walk_dps_rts=1e-3,
+                                   gyro_scale_pct=0.5).gyro_scale_sigma == 0.005

@@ -43,7 +43,8 @@ def _quat_angle(q1, q2):
 
 
 def test_integrating_body_rates_reproduces_attitude(flight):
-    # q[k+1] = q[k] (x) exp(omega[k] dt), sequentially from q[0] over the whole minute
+    # omega_body[k] is the delta-angle rate over (t[k-1], t[k]] (stamped at the end of its
+    # interval): q[k+1] = q[k] (x) exp(omega[k+1] dt), sequentially from q[0] over the minute
     dt = flight.dt
     th = np.linalg.norm(flight.omega_body, axis=1) * dt
     ax = flight.omega_body / np.where(th > 0, np.linalg.norm(flight.omega_body, axis=1), 1.0)[:, None]
@@ -52,10 +53,23 @@ def test_integrating_body_rates_reproduces_attitude(flight):
     out = np.empty_like(flight.q_nb)
     out[0] = q
     for k in range(flight.n - 1):
-        q = _qmul(q, dq[k])
+        q = _qmul(q, dq[k + 1])
         out[k + 1] = q
     out /= np.linalg.norm(out, axis=1, keepdims=True)
     assert _quat_angle(out, flight.q_nb).max() < 1e-9
+
+
+def test_ideal_gyro_drives_the_filter_along_the_truth():
+    # the filter holds a gyro sample over (t_previous, t] (AttitudeFilter.predict), the
+    # simulator's delta-angle convention: from the true q[0], the ideal gyro alone (no
+    # observations) must carry the filter along the truth, to rounding, through manoeuvres
+    from polnav.filter import run_filter
+
+    f = simulate_flight(20.0, 200.0, seed=1, imu=ICM42688P.ideal(), vibration_m_s2=0.0)
+    assert np.linalg.norm(f.omega_body, axis=1).max() > 30 * DEG
+    h = run_filter(f.t, f.gyro_meas, None, [], kind="ekf", q_nb0=f.q_nb[0])
+    assert len(h.t) > 0.9 * f.n
+    assert _quat_angle(h.q_nb, f.q_at(h.t)).max() < 1e-10
 
 
 def test_attitude_matches_euler_and_conventions(flight):
@@ -63,20 +77,29 @@ def test_attitude_matches_euler_and_conventions(flight):
     assert np.abs(R - flight.R_nb).max() < 1e-12
     assert np.all(flight.q_nb[:, 0] >= 0)
     assert np.allclose(np.linalg.norm(flight.q_nb, axis=1), 1.0, atol=1e-12)
-    # the delta-angle rate equals the ZYX kinematics at the interval's midpoint, to O(dt^2)
+    # the delta-angle rate omega_body[k] over (t[k-1], t[k]] equals the ZYX kinematics at that
+    # interval's midpoint, to O(dt^2)
     e = np.column_stack([flight.roll, flight.pitch, flight.yaw])
     de = np.diff(e, axis=0) / flight.dt
     m = 0.5 * (e[1:] + e[:-1])
     r, p = m[:, 0], m[:, 1]
     w = np.column_stack([de[:, 0] - de[:, 2] * np.sin(p), de[:, 1] * np.cos(r) + de[:, 2] * np.sin(r) * np.cos(p),
                          -de[:, 1] * np.sin(r) + de[:, 2] * np.cos(r) * np.cos(p)])
-    assert np.abs(w - flight.omega_body[:-1]).max() < 1e-4
-    # q_at: exact at the samples, and between samples consistent with the constant rate
-    k = np.array([0, 1234, flight.n - 1])
+    assert np.abs(w - flight.omega_body[1:]).max() < 1e-4
+    # q_at: exact at the samples, and between samples k and k+1 at the constant rate omega[k+1]
+    k = np.array([0, 1234, flight.n - 2, flight.n - 1])
     assert _quat_angle(flight.q_at(flight.t[k]), flight.q_nb[k]).max() < 1e-12
-    qm = flight.q_at(flight.t[1234] + 0.5 * flight.dt)
-    assert _quat_angle(qm, flight.q_nb[[1234]]) == pytest.approx(0.5 * np.linalg.norm(flight.omega_body[1234]) * flight.dt,
-                                                                 rel=1e-9, abs=1e-15)
+    k = np.flatnonzero(np.linalg.norm(flight.omega_body, axis=1) > 10 * DEG)[100]  # in a manoeuvre
+    qm = flight.q_at(flight.t[k] + 0.5 * flight.dt)
+    half = 0.5 * np.linalg.norm(flight.omega_body[k + 1]) * flight.dt
+    assert _quat_angle(qm, flight.q_nb[[k]]) == pytest.approx(half, rel=1e-9, abs=1e-15)
+    assert _quat_angle(qm, flight.q_nb[[k + 1]]) == pytest.approx(half, rel=1e-9, abs=1e-15)
+    # ...at the midpoint exactly: q[k] (x) exp(omega[k+1] dt / 2), the old convention's
+    # q[k] (x) exp(omega[k] dt / 2) is off by dt / 2 times the change of rate
+    th = half
+    ax = flight.omega_body[k + 1] / np.linalg.norm(flight.omega_body[k + 1])
+    expected = np.array(_qmul(flight.q_nb[k], np.concatenate([[np.cos(th / 2)], ax * np.sin(th / 2)])))
+    assert _quat_angle(qm, expected)[0] < 1e-12
 
 
 def test_velocity_position_and_acceleration_consistent(flight):
@@ -106,8 +129,8 @@ def test_coordinated_turn_has_no_lateral_specific_force(flight):
     assert np.abs(flight.f_body[:, 1]).max() < 1e-9
     # in the steady level max-bank turn the load factor is 1 / cos(bank)
     steady = (np.abs(np.abs(flight.roll) - 45.0 * DEG) < 1e-9) & (np.abs(flight.pitch) < 1e-12)
-    steady[:-1] &= steady[1:]  # omega_body[k] spans [t[k], t[k+1]]: both ends steady
-    steady[-1] = False
+    steady[1:] &= steady[:-1]  # omega_body[k] spans (t[k-1], t[k]]: both ends steady
+    steady[0] = False
     assert steady.sum() > 100
     assert np.allclose(flight.f_body[steady, 2], -GRAVITY_M_S2 / np.cos(45.0 * DEG), rtol=1e-9)
     # ...and the body rate is the coordinated-turn rate g tan(bank) / V about the vertical

@@ -18,6 +18,8 @@ the covariance reset Jacobian ``I - [dtheta/2]x`` is taken as the identity.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
@@ -90,7 +92,7 @@ class ErrorStateEKF:
         F[0, 3] = F[1, 4] = F[2, 5] = -dt
         kf = self.kf
         kf.F = F
-        kf.Q = self.noise.discrete_q(dt, self._Q)
+        kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(wx * wx + wy * wy + wz * wz) / dt)
         # filterpy: x = F x (x is zero between steps), P = F P F.T + Q
         kf.predict()
 

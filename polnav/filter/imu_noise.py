@@ -19,6 +19,13 @@ The error state is ``[dtheta (3), dbias (3)]`` with the body-frame (right) attit
 with ``Phi_theta_b = -dt I``::
 
     Q_tt = (sigma_g^2 dt + sigma_b^2 dt^3 / 3) I,  Q_tb = -sigma_b^2 dt^2 / 2 I,  Q_bb = sigma_b^2 dt I
+
+plus the gyro's sensitivity errors (scale factor and cross-axis, ``gyro_scale_sigma``, a
+fraction): they turn a rate ``|w|`` into an error rate ``gyro_scale_sigma |w|`` that persists
+(correlated, not white) between absolute fixes; it is covered as a white rate noise of density
+``gyro_scale_sigma |w| sqrt(SCALE_TAU_S)``, i.e. ``Q_tt += (gyro_scale_sigma |w|)^2 dt SCALE_TAU_S``.
+A hand-held IMU turning at 25 rad/s (BROAD) with a 1 % sensitivity error drifts 0.25 rad/s: the
+datasheet noise alone would make every sun fix after such a turn look like an outlier.
 """
 
 from __future__ import annotations
@@ -35,6 +42,9 @@ __all__ = ["IMU_PRESETS", "ImuNoise"]
 
 DEG = math.pi / 180.0
 G0 = 9.80665
+#: Correlation time (s) over which a sensitivity error is taken to act (about the time between
+#: absolute fixes, and the time a manoeuvre lasts).
+SCALE_TAU_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -42,7 +52,8 @@ class ImuNoise:
     """Continuous noise densities of a gyro (and accelerometer), SI units.
 
     ``gyro_noise``: rate noise density, rad/s/sqrt(Hz). ``gyro_bias_walk``: bias random walk
-    density, rad/s^2/sqrt(Hz). ``acc_noise``: accelerometer noise density, m/s^2/sqrt(Hz)
+    density, rad/s^2/sqrt(Hz). ``gyro_scale_sigma``: sensitivity error (scale factor and
+    cross-axis), a fraction of the rate. ``acc_noise``: accelerometer noise density, m/s^2/sqrt(Hz)
     (informative: the gravity update's noise is dominated by vibration and manoeuvres, see
     :class:`polnav.filter.AttitudeFilter`). ``source``: where the figures come from.
     """
@@ -50,10 +61,11 @@ class ImuNoise:
     gyro_noise: float
     gyro_bias_walk: float
     acc_noise: float = 70e-6 * G0
+    gyro_scale_sigma: float = 0.0
     source: str = ""
 
     def __post_init__(self) -> None:
-        for name in ("gyro_noise", "gyro_bias_walk", "acc_noise"):
+        for name in ("gyro_noise", "gyro_bias_walk", "acc_noise", "gyro_scale_sigma"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v >= 0):
                 raise PolnavError(f"ImuNoise.{name} must be a finite number >= 0, got {v!r}")
@@ -72,12 +84,14 @@ class ImuNoise:
         bias_safety: float = 3.0,
         bias_walk_dps_rts: float | None = None,
         acc_noise_ug_rthz: float = 70.0,
+        gyro_scale_pct: float = 0.0,
         source: str = "",
     ) -> ImuNoise:
         """From datasheet units: the gyro noise as a density (``deg/s/sqrt(Hz)``) or an angle
         random walk (``deg/sqrt(h)``); the bias either as a random walk (``deg/s/sqrt(s)``) or as
         a bias instability (``deg/h``) turned into a random walk of density
-        ``bias_safety * B * sqrt(2 / bias_tau_s)``; the accelerometer density in ``ug/sqrt(Hz)``."""
+        ``bias_safety * B * sqrt(2 / bias_tau_s)``; the accelerometer density in ``ug/sqrt(Hz)``;
+        the sensitivity error (scale-factor tolerance and cross-axis sensitivity) in percent."""
         if (gyro_noise_dps_rthz is None) == (gyro_arw_deg_rth is None):
             raise PolnavError("give exactly one of gyro_noise_dps_rthz and gyro_arw_deg_rth")
         if gyro_noise_dps_rthz is not None:
@@ -92,7 +106,8 @@ class ImuNoise:
             b = bias_safety * float(bias_instability_deg_h) * DEG / 3600.0 * math.sqrt(2.0 / bias_tau_s)
         else:
             raise PolnavError("give the bias as bias_walk_dps_rts or bias_instability_deg_h")
-        return cls(gyro_noise=g, gyro_bias_walk=b, acc_noise=float(acc_noise_ug_rthz) * 1e-6 * G0, source=source)
+        return cls(gyro_noise=g, gyro_bias_walk=b, acc_noise=float(acc_noise_ug_rthz) * 1e-6 * G0,
+                   gyro_scale_sigma=float(gyro_scale_pct) / 100.0, source=source)
 
     @classmethod
     def preset(cls, name: str) -> ImuNoise:
@@ -102,14 +117,16 @@ class ImuNoise:
             raise PolnavError(f"unknown IMU preset {name!r}; known: {', '.join(IMU_PRESETS)}")
         return IMU_PRESETS[key]
 
-    def discrete_q(self, dt: float, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """6x6 discrete process noise of ``[dtheta, dbias]`` over ``dt`` seconds (see the module
-        docstring). ``out``: a 6x6 array to fill (no allocation)."""
+    def discrete_q(self, dt: float, out: NDArray[np.float64] | None = None,
+                   rate_rad_s: float = 0.0) -> NDArray[np.float64]:
+        """6x6 discrete process noise of ``[dtheta, dbias]`` over ``dt`` seconds at the turn rate
+        ``rate_rad_s`` (see the module docstring). ``out``: a 6x6 array to fill (no allocation)."""
         if out is None:
             out = np.zeros((6, 6))
         g2 = self.gyro_noise * self.gyro_noise
         b2 = self.gyro_bias_walk * self.gyro_bias_walk
-        qtt = g2 * dt + b2 * dt * dt * dt / 3.0
+        sw = self.gyro_scale_sigma * rate_rad_s
+        qtt = g2 * dt + b2 * dt * dt * dt / 3.0 + sw * sw * dt * SCALE_TAU_S
         qtb = -0.5 * b2 * dt * dt
         qbb = b2 * dt
         for i in range(3):
@@ -120,7 +137,10 @@ class ImuNoise:
         return out
 
 
-#: Presets with their sources (figures are the datasheets' typical values).
+#: Presets with their sources (figures are the datasheets' typical values). The sensitivity
+#: error of 1 % is our assumption for the class: MEMS gyro datasheets give a scale-factor
+#: tolerance of about 0.5 to 1 % and a cross-axis sensitivity of 1 to 2 % before the
+#: autopilot's own calibration.
 IMU_PRESETS: dict[str, ImuNoise] = {
     # TDK InvenSense ICM-42688-P datasheet (DS-000347): gyro rate noise spectral density
     # 0.0028 deg/s/sqrt(Hz), accelerometer noise 70 ug/sqrt(Hz). It states no bias instability;
@@ -130,7 +150,9 @@ IMU_PRESETS: dict[str, ImuNoise] = {
         gyro_noise_dps_rthz=0.0028,
         bias_walk_dps_rts=3e-4,
         acc_noise_ug_rthz=70.0,
-        source="TDK ICM-42688-P datasheet: gyro 0.0028 dps/rtHz, accel 70 ug/rtHz; bias walk 3e-4 dps/rts (assumed)",
+        gyro_scale_pct=1.0,
+        source="TDK ICM-42688-P datasheet: gyro 0.0028 dps/rtHz, accel 70 ug/rtHz; bias walk 3e-4 dps/rts, "
+               "sensitivity error 1 % (assumed)",
     ),
     # Bosch BMI088 datasheet (BST-BMI088-DS001): gyro rate noise density 0.014 deg/s/sqrt(Hz),
     # accelerometer noise density 175 ug/sqrt(Hz). Bias instability: about 2 deg/h (Bosch's
@@ -139,7 +161,9 @@ IMU_PRESETS: dict[str, ImuNoise] = {
         gyro_noise_dps_rthz=0.014,
         bias_instability_deg_h=2.0,
         acc_noise_ug_rthz=175.0,
-        source="Bosch BMI088 datasheet: gyro 0.014 dps/rtHz, bias instability 2 deg/h, accel 175 ug/rtHz",
+        gyro_scale_pct=1.0,
+        source="Bosch BMI088 datasheet: gyro 0.014 dps/rtHz, bias instability 2 deg/h, accel 175 ug/rtHz; "
+               "sensitivity error 1 % (assumed)",
     ),
 }
 
@@ -150,5 +174,7 @@ DEFAULT_IMU = ImuNoise.from_datasheet(
     gyro_noise_dps_rthz=0.014,
     bias_walk_dps_rts=3e-4,
     acc_noise_ug_rthz=175.0,
-    source="default: BMI088 gyro noise 0.014 dps/rtHz (covers ICM-42688-P 0.0028), bias walk 3e-4 dps/rts",
+    gyro_scale_pct=1.0,
+    source="default: BMI088 gyro noise 0.014 dps/rtHz (covers ICM-42688-P 0.0028), bias walk 3e-4 dps/rts, "
+           "sensitivity error 1 %",
 )

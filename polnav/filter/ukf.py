@@ -160,7 +160,7 @@ class UsqueUKF:
         dq = exp_s(w[0] * dt, w[1] * dt, w[2] * dt)
         self._dq_conj = (dq[0], -dq[1], -dq[2], -dq[3])
         kf = self.kf
-        kf.Q = self.noise.discrete_q(dt, self._Q)
+        kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]))
         kf.predict(dt=dt, UT=_unscented_transform)
         self.q = normalize_s(mul_s(self.q, dq))
         self._inject()
