@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 from polnav import __version__
 from polnav.errors import PolnavError
@@ -107,13 +107,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a prior sun direction in the camera frame, to choose sun over anti-sun")
     p.add_argument("--json", action="store_true", help="one JSON object per line (default: indented)")
 
-    p = sub.add_parser("demo", help="render a short built-in flight and write its frames with their truth",
-                       description="The main job on an embedded default, no hardware needed: a short "
-                       "simulated flight (a turn with banking) under a clear sky, rendered by the "
-                       "default fisheye DoFP camera; writes the frames, their truth, the camera file "
-                       "and a preview of the angle and degree of polarization.")
+    p = sub.add_parser("demo", help="fly a built-in simulated flight: camera frames, compass, attitude filter",
+                       description="The main job on an embedded default, no hardware needed: a 30 s "
+                       "simulated UAV flight (coordinated turns banked up to 45 deg, an ICM-42688-P IMU "
+                       "at 200 Hz with vibration) under a clear sky, seen once a second by the default "
+                       "fisheye DoFP camera; the compass runs on every frame and the attitude filter "
+                       "fuses its sun vectors and horizon roll/pitch with the IMU. Writes the frames with "
+                       "their truth, the camera file, a preview of the angle and degree of polarization, "
+                       "demo.json (estimates and the filter's accuracy) and filter.npz (its history "
+                       "beside the truth).")
     p.add_argument("--out", default="logs/demo", metavar="DIR", help="output folder (default logs/demo)")
-    p.add_argument("--frames", type=int, default=8, metavar="N", help="number of frames (default 8)")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="camera frames, one a second (default 30: the whole flight)")
+    p.add_argument("--filter", choices=("ekf", "ukf"), default="ekf", help="attitude filter (default ekf)")
     p.add_argument("--camera", metavar="CAMERA.json", help="camera file (default: built-in fisheye DoFP, 1224x1024)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
 
@@ -180,9 +186,9 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from polnav.scenario import run_demo
+    from polnav.demo import run_demo
 
-    run_demo(args.out, n_frames=args.frames, camera_path=args.camera, seed=args.seed)
+    run_demo(args.out, n_frames=args.frames, camera_path=args.camera, seed=args.seed, kind=args.filter)
     return 0
 
 

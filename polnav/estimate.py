@@ -21,6 +21,7 @@ from polnav.compass.heading import NIGHT_ELEVATION_DEG, heading_from_sun
 from polnav.compass.horizon import estimate_roll_pitch
 from polnav.compass.sun_vector import estimate_sun_vector
 from polnav.errors import PolnavError
+from polnav.filter.observation import Observation
 from polnav.io.frames import read_frame, stack_paths
 from polnav.sun import solar_position
 
@@ -58,9 +59,11 @@ def no_observation(reason: str | None = None) -> dict[str, Any]:
 
 
 def observe(camera: Camera, frames: list[np.ndarray], *, ephemeris: Ephemeris | None = None,
-            roll_rad: float = 0.0, pitch_rad: float = 0.0,
+            roll_rad: float | None = 0.0, pitch_rad: float | None = 0.0,
             prior_sun_camera: np.ndarray | None = None) -> dict[str, Any]:
-    """One exposure's observation record (the ``polnav estimate`` fields, less ``frame``)."""
+    """One exposure's observation record (the ``polnav estimate`` fields, less ``frame``).
+    ``roll_rad``, ``pitch_rad``: the body's, for the sun/anti-sun choice and the heading; ``None``
+    takes the polarization horizon's when it is found (else 0)."""
     rec = no_observation()
     if ephemeris is not None and np.rad2deg(ephemeris.elevation_rad) < NIGHT_ELEVATION_DEG:
         rec["reason"] = (f"night: the sun is {np.rad2deg(ephemeris.elevation_rad):.1f} deg high "
@@ -74,6 +77,8 @@ def observe(camera: Camera, frames: list[np.ndarray], *, ephemeris: Ephemeris | 
     if horizon.valid:
         rec.update(roll_deg=float(np.rad2deg(horizon.roll_rad)), pitch_deg=float(np.rad2deg(horizon.pitch_rad)),
                    roll_pitch_sigma_deg=[float(np.rad2deg(np.sqrt(horizon.cov[i, i]))) for i in (0, 1)])
+    if roll_rad is None or pitch_rad is None:
+        roll_rad, pitch_rad = (horizon.roll_rad, horizon.pitch_rad) if horizon.valid else (0.0, 0.0)
     fix = estimate_sun_vector(img)
     q = fix.quality
     rec["quality"] = {"pixels_used": int(q.n_used), "mean_dop": float(q.mean_dop),
@@ -115,3 +120,19 @@ def estimate_frames(camera: Camera, frames: list[str], **kwargs: Any) -> list[di
             rec = observe(camera, raw, **kwargs)
         out.append({"frame": str(f), **rec})
     return out
+
+
+def sun_observation(record: dict[str, Any], camera: Camera, t: float, sun_ned: np.ndarray,
+                    t_arrival: float | None = None) -> Observation | None:
+    """An :func:`observe` record as the filter's sun :class:`~polnav.filter.observation.Observation`
+    at exposure time ``t`` (s, IMU clock): ``z`` the unit sun vector in body, ``cov`` the compass
+    covariance turned to body, ``R_body_camera C_camera R_body_camera^T`` (rank 2), ``ref`` the
+    ephemeris sun in NED. ``None`` when the record has no fix or the sun/anti-sun choice stayed
+    ambiguous (an axis is not a direction the filter can use)."""
+    if not record["valid"] or record["sun_body"] is None or record["ambiguous"]:
+        return None
+    z = np.asarray(record["sun_body"], dtype=np.float64)
+    R = camera.R_body_camera
+    cov = R @ np.asarray(record["sun_cov_camera"], dtype=np.float64) @ R.T
+    return Observation(t=float(t), kind="sun", z=z / np.linalg.norm(z), cov=0.5 * (cov + cov.T),
+                       ref=np.asarray(sun_ned, dtype=np.float64), t_arrival=float(t if t_arrival is None else t_arrival))

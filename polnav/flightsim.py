@@ -700,7 +700,7 @@ def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *,
     """
     from polnav.camera.camera import Camera
     from polnav.camera.render import NoiseSpec, Scene, render_frames
-    from polnav.estimate import Ephemeris, observe
+    from polnav.estimate import Ephemeris, observe, sun_observation
     from polnav.sky.rayleigh import RayleighSky
 
     if not isinstance(camera, Camera):
@@ -717,7 +717,6 @@ def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *,
     s_ned, elev = flight.sun_ned_at(t)
     R_all = flight.R_nb_at(t)
     eul = flight.euler_at(t)
-    Rbc = camera.R_body_camera
     rng = np.random.default_rng(seed)
     obs, truth, err, outl = [], [], [], []
     reasons: dict[str, int] = {}
@@ -727,18 +726,15 @@ def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *,
                       roll_rad=float(eul[i, 0]), pitch_rad=float(eul[i, 1]))
         if progress is not None:
             progress(i + 1, len(t))
-        if not rec["valid"] or rec["sun_body"] is None or rec["ambiguous"]:
+        o = sun_observation(rec, camera, float(t[i]), s_ned[i], float(t[i]) + lat)
+        if o is None:
             why = rec["reason"] or ("ambiguous sun/anti-sun" if rec["valid"] else "no fix")
             reasons[why] = reasons.get(why, 0) + 1
             continue
-        z = np.asarray(rec["sun_body"], dtype=np.float64)
-        z /= np.linalg.norm(z)
-        cov = Rbc @ np.asarray(rec["sun_cov_camera"], dtype=np.float64) @ Rbc.T
-        cov = 0.5 * (cov + cov.T)
         s_true = R_all[i].T @ s_ned[i]
-        e = float(np.arccos(np.clip(z @ s_true, -1.0, 1.0)))
-        sig = float(np.sqrt(max(np.trace(cov), 0.0) / 2.0))
-        obs.append(Observation(t=float(t[i]), kind="sun", z=z, cov=cov, ref=s_ned[i], t_arrival=float(t[i]) + lat))
+        e = float(np.arccos(np.clip(o.z @ s_true, -1.0, 1.0)))
+        sig = float(np.sqrt(max(np.trace(o.cov), 0.0) / 2.0))
+        obs.append(o)
         truth.append(s_true)
         err.append(e)
         outl.append(e > k_out * sig)

@@ -125,18 +125,24 @@ def test_render_a_stack_camera_writes_one_file_per_angle(tmp_path, capsys):
         assert f.dtype == np.uint16 and f.max() <= 4095
 
 
-def test_demo_writes_frames_truth_camera_and_preview(tmp_path, capsys):
-    code, out, err = run(["demo", "--out", str(tmp_path / "d"), "--frames", "2"], capsys)
+def test_demo_flies_renders_estimates_and_fuses(tmp_path, capsys):
+    code, out, err = run(["demo", "--out", str(tmp_path / "d"), "--frames", "3"], capsys)
     assert code == 0
     d = tmp_path / "d"
-    for name in ("camera.json", "demo.json", "preview.png", "frame_000.png", "frame_001.json"):
+    for name in ("camera.json", "demo.json", "filter.npz", "preview.png", "frame_000.png", "frame_002.json"):
         assert (d / name).is_file(), name
     index = json.loads((d / "demo.json").read_text())
-    assert len(index["shots"]) == 2 and TRUTH_KEYS <= set(index["shots"][1])
-    for shot in index["shots"]:  # the compass ran on every frame; heading close to the truth
-        est = shot["estimate"]
-        assert est["valid"] and abs((est["heading_deg"] - shot["yaw_deg"] + 180) % 360 - 180) < 0.5
-    assert "[2/2]" in err and "compass: heading on 2 of 2 frames" in out
+    assert len(index["frames"]) == 3
+    for k, fr in enumerate(index["frames"]):  # the compass ran on every frame, blind to the truth
+        truth = json.loads((d / fr["truth"]).read_text())
+        assert TRUTH_KEYS <= set(truth)
+        assert fr["estimate"]["valid"] and fr["sun_body_error_deg"] < 0.1 and abs(fr["heading_error_deg"]) < 0.5
+    f = index["filter"]
+    assert f["sun_accepted"] >= 2 and f["sun_rejected"] == 0 and f["realignments"] == 0
+    assert np.isfinite(f["heading_rmse_deg"]) and f["heading_rmse_deg"] < 1.0
+    hist = np.load(d / "filter.npz")
+    assert hist["q_nb"].shape == hist["q_nb_true"].shape and hist["t"][-1] > 2.9
+    assert "[3/3]" in err and "compass: sun vector on 3 of 3 frames" in out and "filter (ekf" in out
 
 
 def test_render_a_catadioptric_camera_file(tmp_path, capsys):

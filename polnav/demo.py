@@ -1,0 +1,152 @@
+"""The built-in demo: a simulated UAV flight, seen by the polarization camera, fused by the filter.
+
+The main job on an embedded default, no hardware needed:
+
+1. a flight from :func:`polnav.flightsim.simulate_flight` (Le Creusot, the thesis' site, on a
+   July morning: straight legs and coordinated turns banked up to 45 deg), with the samples of
+   an ICM-42688-P IMU shaken by airframe vibration;
+2. camera frames at ``camera_rate_hz`` rendered by the default fisheye DoFP camera under a
+   clear sky with sensor noise, written as raw PNG frames with their truth;
+3. the compass on every frame (:func:`polnav.estimate.observe`, time and place given, roll and
+   pitch from its own polarization horizon: it knows nothing of the truth): the sun vector in
+   body with its covariance, the horizon's roll/pitch, and the heading from them;
+4. the attitude filter (:func:`polnav.filter.run_filter`) on the IMU and those observations,
+   each arriving ``latency_s`` after its exposure, as from a companion computer.
+
+It prints the compass per frame and the filter's accuracy against the truth, and writes
+``demo.json`` (index, per-frame estimates, filter summary) and ``filter.npz`` (the filter's
+history beside the truth).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from polnav.camera.camera import Camera
+from polnav.camera.inverse import stokes_image
+from polnav.camera.presets import default_fisheye_spec
+from polnav.camera.render import NoiseSpec
+from polnav.errors import PolnavError
+from polnav.estimate import Ephemeris, observe, sun_observation
+from polnav.filter import quaternion as quat
+from polnav.filter import run_filter
+from polnav.filter.observation import Observation
+from polnav.flightsim import simulate_flight
+from polnav.io.camera_file import save_camera
+from polnav.scenario import Shot, render_shot, write_shot
+from polnav.sky.rayleigh import RayleighSky
+
+__all__ = ["run_demo"]
+
+#: The demo flight: 30 s at 200 Hz, a frame a second, 50 ms from exposure to the filter.
+DEMO_DURATION_S = 30.0
+DEMO_IMU_RATE_HZ = 200.0
+DEMO_CAMERA_RATE_HZ = 1.0
+DEMO_LATENCY_S = 0.05
+#: Filter errors are scored after this many seconds (initialization and first bias estimate),
+#: or after half a shorter flight.
+DEMO_SETTLE_S = 5.0
+
+
+def _wrap_deg(a: np.ndarray) -> np.ndarray:
+    return (np.asarray(a) + 180.0) % 360.0 - 180.0
+
+
+def _roll_pitch_observation(rec: dict[str, Any], t: float, t_arrival: float) -> Observation | None:
+    """The compass' polarization-horizon roll/pitch as a filter observation (None if not found)."""
+    if rec["roll_deg"] is None:
+        return None
+    sig = np.deg2rad(np.asarray(rec["roll_pitch_sigma_deg"], dtype=np.float64))
+    return Observation(t=t, kind="roll_pitch", z=np.deg2rad([rec["roll_deg"], rec["pitch_deg"]]),
+                       cov=np.diag(sig**2), t_arrival=t_arrival)
+
+
+def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, camera_path: str | Path | None = None,
+             seed: int = 0, kind: str = "ekf") -> dict[str, Any]:
+    """Fly, render, estimate and fuse the demo flight (module docstring); ``n_frames`` frames at
+    ``DEMO_CAMERA_RATE_HZ`` (default: the whole ``DEMO_DURATION_S``). Returns the summary
+    written to ``demo.json``."""
+    duration = DEMO_DURATION_S if n_frames is None else float(n_frames) / DEMO_CAMERA_RATE_HZ
+    if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1):
+        raise PolnavError(f"the demo needs at least one frame, got {n_frames!r}")
+    out = Path(out_dir)
+    camera = Camera.from_file(camera_path) if camera_path else Camera(default_fisheye_spec(1224, 1024))
+    out.mkdir(parents=True, exist_ok=True)
+    save_camera(camera.spec, out / "camera.json")
+    flight = simulate_flight(max(duration, 2.0 / DEMO_IMU_RATE_HZ), DEMO_IMU_RATE_HZ, seed)
+    times = np.arange(0.0, duration - 1e-9, 1.0 / DEMO_CAMERA_RATE_HZ)
+    sun_ned, elev = flight.sun_ned_at(times)
+    euler = np.rad2deg(flight.euler_at(times))
+    sky = RayleighSky()
+    rng = np.random.default_rng(seed)
+    index, observations = [], []
+    for k, t in enumerate(times):
+        shot = Shot(flight.start_time_s + t, flight.lat_deg, flight.lon_deg, flight.alt_m, *euler[k])
+        rendered, truth = render_shot(camera, shot, sky, NoiseSpec("sensor"), rng=rng)
+        name = f"frame_{k:03d}"
+        paths = write_shot(camera, rendered.frames, out / f"{name}.png", truth, out / f"{name}.json")
+        if k == 0:
+            from polnav.viz import write_aop_dop_preview
+
+            write_aop_dop_preview(stokes_image(camera, rendered.frames), out / "preview.png")
+        rec = observe(camera, rendered.frames, ephemeris=Ephemeris(sun_ned[k], float(elev[k])),
+                      roll_rad=None, pitch_rad=None)  # the horizon's
+        for o in (sun_observation(rec, camera, t, sun_ned[k], t + DEMO_LATENCY_S),
+                  _roll_pitch_observation(rec, t, t + DEMO_LATENCY_S)):
+            if o is not None:
+                observations.append(o)
+        sun_err = (float(np.rad2deg(np.arccos(np.clip(np.dot(rec["sun_body"], truth["sun_body"]), -1.0, 1.0))))
+                   if rec["sun_body"] is not None else None)
+        head_err = (float(_wrap_deg(rec["heading_deg"] - shot.yaw_deg)) if rec["heading_deg"] is not None else None)
+        index.append({"t_s": float(t), "frames": [p.name for p in paths], "truth": f"{name}.json",
+                      "estimate": rec, "sun_body_error_deg": sun_err, "heading_error_deg": head_err})
+        sig = np.rad2deg(np.sqrt(np.trace(np.asarray(rec["sun_cov_camera"])) / 2)) if sun_err is not None else 0.0
+        compass = (f"sun vector error {sun_err:.3f} deg (sigma {sig:.3f}), heading error {head_err:+.3f} deg"
+                   if sun_err is not None and head_err is not None else f"no heading: {rec['reason']}")
+        print(f"[{k + 1}/{len(times)}] {paths[0]}  roll {shot.roll_deg:5.1f}  pitch {shot.pitch_deg:5.1f}  "
+              f"yaw {shot.yaw_deg:6.1f} deg  {compass}", file=sys.stderr)
+
+    hist = run_filter(flight.t, flight.gyro_meas, flight.acc_meas, observations, kind=kind)
+    q_true = flight.q_at(hist.t)
+    e_true = np.rad2deg(np.column_stack(quat.to_euler_zyx(q_true)))
+    err = _wrap_deg(hist.euler_deg - e_true)
+    settle = min(DEMO_SETTLE_S, duration / 2)
+    m = hist.t >= settle
+    rmse = np.sqrt(np.mean(err[m] ** 2, axis=0)) if m.any() else np.full(3, np.nan)
+    h = hist.health
+    summary = {
+        "flight": {k: v for k, v in flight.summary().items() if k != "segments"},
+        "camera": "camera.json", "sky": "rayleigh, dop_max 0.75", "noise": "sensor", "seed": seed,
+        "filter": {"kind": kind, "latency_s": DEMO_LATENCY_S, "scored_after_s": settle,
+                   "roll_rmse_deg": float(rmse[0]), "pitch_rmse_deg": float(rmse[1]),
+                   "heading_rmse_deg": float(rmse[2]),
+                   "final_sigma_deg": np.rad2deg(np.sqrt(np.diag(hist.P[-1])[:3])).tolist(),
+                   "sun_accepted": int(h["sun_accepted"]), "sun_rejected": int(h["sun_rejected"]),
+                   "roll_pitch_accepted": int(h["roll_pitch_accepted"]),
+                   "roll_pitch_rejected": int(h["roll_pitch_rejected"]),
+                   "gravity_accepted": int(h["gravity_accepted"]), "realignments": int(h["realignments"])},
+        "frames": index,
+    }
+    (out / "demo.json").write_text(json.dumps(summary, indent=1) + "\n")
+    np.savez_compressed(out / "filter.npz", t=hist.t, q_nb=hist.q_nb, euler_deg=hist.euler_deg, P=hist.P,
+                        gyro_bias=hist.gyro_bias, q_nb_true=q_true, euler_deg_true=e_true,
+                        gyro_bias_true=flight.gyro_bias_true[np.searchsorted(flight.t, hist.t)])
+    fixes = [e["sun_body_error_deg"] for e in index if e["sun_body_error_deg"] is not None]
+    heads = [abs(e["heading_error_deg"]) for e in index if e["heading_error_deg"] is not None]
+    if fixes:
+        print(f"compass: sun vector on {len(fixes)} of {len(times)} frames, median error {np.median(fixes):.3f} deg; "
+              f"single-frame heading (horizon roll/pitch) on {len(heads)}, median error "
+              f"{np.median(heads) if heads else float('nan'):.3f} deg")
+    f = summary["filter"]
+    print(f"filter ({kind}, IMU {flight.imu.name} at {DEMO_IMU_RATE_HZ:g} Hz, camera {DEMO_CAMERA_RATE_HZ:g} Hz, "
+          f"{DEMO_LATENCY_S * 1e3:.0f} ms latency): after {settle:g} s heading RMSE {f['heading_rmse_deg']:.3f} deg, "
+          f"roll {f['roll_rmse_deg']:.3f}, pitch {f['pitch_rmse_deg']:.3f}; sun fixes accepted {f['sun_accepted']}, "
+          f"rejected {f['sun_rejected']}")
+    print(f"wrote {len(times)} frames, their truth and estimates, camera.json, demo.json, filter.npz and "
+          f"preview.png to {out}")
+    return summary
