@@ -14,7 +14,12 @@ average in the tangent space, where it is well defined:
   ``dtheta_i' = Log(Exp(-w dt) (x) Exp(dtheta_i) (x) Exp((w - dbias_i) dt))``;
 - ``x_mean_fn`` / ``residual_x`` / ``state_add``: the weighted mean, difference and sum in the
   chart (rotation-vector part wrapped to norm <= pi);
-- ``hx``: the measurement model of :mod:`polnav.filter.models` at ``q_hat (x) Exp(dtheta_i)``;
+- ``hx``: for Euler models, the model of :mod:`polnav.filter.models` at
+  ``q_hat (x) Exp(dtheta_i)``; for vector models (sun, gravity, magnetometer), anchored at the
+  measured direction ``m``: the measured value is the geodesic rotation from ``m`` to the
+  predicted ``R(q_hat).T r`` and sigma point ``i`` predicts the geodesic rotation from ``m`` to
+  ``Exp(dtheta_i) m`` (see :func:`_vector_sigmas`: the model's own form, evaluated at the sigma
+  points, makes the update overconfident when the attitude about the vector is poorly known);
   ``z_mean_fn`` / ``residual_z``: the model's (wrapped angles);
 - after each predict and update the mean error is injected into the nominal and reset to zero.
 
@@ -84,6 +89,46 @@ def _unscented_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_
     if noise_cov is not None:
         P = P + noise_cov
     return x, P
+
+
+def _vector_sigmas(model, q, dth):
+    """A vector measurement (:class:`~polnav.filter.models.VectorModel`) for the sigma points
+    ``dth`` (k x 3), anchored at the measured direction ``m``.
+
+    Returns ``(z, hs)``: the measured value ``z``, the geodesic rotation from ``m`` to the
+    predicted ``h = R(q_hat).T r`` (``= -model.predict(q_hat)``, exactly), and per sigma point
+    the geodesic rotation from ``m`` to ``Exp(dtheta_i) m``, both in the tangent basis
+    ``T = [t1, t2]`` of ``m``. The truth ``q_hat (x) Exp(dtheta)`` satisfies ``z = hs(dtheta)``
+    up to the noise, the same as the model's ``0 = h(q_hat (x) Exp(dtheta))``, but the function
+    of ``dtheta`` is invariant under rotations about the *measured* direction (the direction the
+    measurement cannot observe, at the truth), not about the *predicted* one: evaluated at the
+    sigma points, the model's form would tilt the unobservable axis by the innovation angle
+    and, with a wide uncertainty about the sun axis, leak it into the observed components (an
+    overconfident update). To first order both are ``T.T dtheta``, the EKF's."""
+    z = -np.asarray(model.predict(q), dtype=np.float64)
+    B = np.empty((3, 3))
+    B[:, :2] = model.T
+    B[:, 2] = model.m
+    a = dth @ B  # components along t1, t2, m
+    th = np.sqrt(np.sum(a * a, axis=1))
+    small = th < 1e-9
+    th_s = np.where(small, 1.0, th)
+    c, sn = np.cos(th), np.sin(th)
+    # Exp(dtheta) m in the basis (t1, t2, m) (Rodrigues), u = dtheta / |dtheta|:
+    # v = (u2 s + u1 u3 (1 - c), -u1 s + u2 u3 (1 - c), c + u3^2 (1 - c)); small angles: (a2, -a1, 1)
+    f1 = np.where(small, 1.0, sn / th_s)
+    f2 = np.where(small, 0.5, (1.0 - c) / (th_s * th_s))
+    a1, a2, a3 = a[:, 0], a[:, 1], a[:, 2]
+    v1 = a2 * f1 + a1 * a3 * f2
+    v2 = -a1 * f1 + a2 * a3 * f2
+    v3 = c + a3 * a3 * f2
+    # m x v = (-v2, v1, 0); the geodesic rotation vector: angle(m, v) unit(m x v)
+    r = np.sqrt(v1 * v1 + v2 * v2)
+    k = np.where(r > 1e-12, np.arctan2(r, v3) / np.where(r > 1e-12, r, 1.0), 1.0)
+    hs = np.empty((a.shape[0], 2))
+    hs[:, 0] = -v2 * k
+    hs[:, 1] = v1 * k
+    return z, hs
 
 
 class _Ukf(UnscentedKalmanFilter):
@@ -174,13 +219,22 @@ class UsqueUKF:
         kf.sigmas_f = self.points.sigma_points(self._zero, kf.P)
         kf.residual_z = model.residual
         kf.z_mean = model.mean
-        predict = model.predict
+        if model.kind == "vector":
+            # computed for all sigma points at once; filterpy calls hx on kf.sigmas_f in order
+            z, hs = _vector_sigmas(model, q, kf.sigmas_f[:, :3])
+            it = iter(hs)
 
-        def hx(s):
-            a = s.tolist()
-            return predict(mul_s(q, exp_s(a[0], a[1], a[2])))
+            def hx(s):
+                return next(it)
+        else:
+            z = model.z
+            predict = model.predict
 
-        kf.update(model.z, R=model.R, UT=_unscented_transform, hx=hx)
+            def hx(s):
+                a = s.tolist()
+                return predict(mul_s(q, exp_s(a[0], a[1], a[2])))
+
+        kf.update(z, R=model.R, UT=_unscented_transform, hx=hx)
         y = kf.y
         nis = float(y @ kf.SI @ y)
         kf.P = 0.5 * (kf.P + kf.P.T)
