@@ -161,8 +161,9 @@ def _iso_seconds(text: str) -> float:
 def _datetime64_seconds(arr: np.ndarray) -> NDArray[np.float64]:
     """POSIX seconds of a datetime64 array (any unit, taken as UTC), vectorized.
 
-    Splits whole seconds from the sub-second remainder in integers before going to float, so a
-    nanosecond stamp keeps what float64 can hold.
+    Sub-second units are divided as Python integers, ``ticks / per_second``, which rounds
+    correctly: the same float64 as the ISO string and ``datetime`` paths give for the same
+    instant, and a nanosecond stamp keeps what float64 can hold.
     """
     unit, count = np.datetime_data(arr.dtype)
     if unit == "generic":
@@ -174,6 +175,6 @@ def _datetime64_seconds(arr: np.ndarray) -> NDArray[np.float64]:
     if unit in _SUBSECOND:
         ticks = arr.astype(f"datetime64[{unit}]").view(np.int64)
         per_second = _SUBSECOND[unit]
-        whole, rest = np.divmod(ticks, per_second)
-        return whole.astype(np.float64) + rest.astype(np.float64) / per_second
+        out = np.fromiter((n / per_second for n in ticks.ravel().tolist()), dtype=np.float64, count=ticks.size)
+        return out.reshape(ticks.shape)
     return arr.astype("datetime64[s]").view(np.int64).astype(np.float64)
