@@ -87,7 +87,8 @@ def test_zero_noise_converges_to_the_truth(kind):
 @pytest.mark.parametrize("kind", KINDS)
 def test_initializes_from_the_first_sun_vector_and_gravity(kind):
     tr = Truth(T=2.0)
-    h = run_filter(tr.t, tr.gyro, tr.acc(), tr.sun_obs(), kind=kind)
+    # block gravity: every sample fused from the start (the averaged mode fuses every tau/3 s)
+    h = run_filter(tr.t, tr.gyro, tr.acc(), tr.sun_obs(), kind=kind, gravity_mode="block")
     assert h.health["init_source"] == "gravity+sun"
     assert np.linalg.norm(att_err(h.q_nb[-1], tr.q(tr.t[-1]))) < 0.05 * DEG
 
@@ -131,7 +132,8 @@ def test_gating_rejects_outliers_and_counts_them(kind):
 def test_realignment_after_persistent_rejection(kind):
     tr = Truth(T=8.0, seed=3)
     wrong = Q.multiply(Q.from_rotvec([0, 0, 60 * DEG]), tr.q(0.0))  # heading off by 60 deg
-    f = AttitudeFilter(kind, init_attitude_sigma_deg=1.0, realign_after=5, history_every=1)
+    # the truth spins in place (no centripetal acceleration): no turn-rate inflation of gravity
+    f = AttitudeFilter(kind, init_attitude_sigma_deg=1.0, realign_after=5, history_every=1, gravity_rate_tol=10.0)
     f.initialize(wrong, t=0.0)
     obs = iter(tr.sun_obs(sigma=0.2 * DEG))
     o = next(obs)
@@ -278,7 +280,7 @@ def test_magnetometer_update(kind):
 
 
 def test_gravity_noise_adapts_and_far_from_1g_is_skipped():
-    f = AttitudeFilter("ekf", history_every=1)
+    f = AttitudeFilter("ekf", history_every=1, gravity_mode="block")
     f.initialize([1, 0, 0, 0], t=0.0)
     f.predict([0, 0, 0], 0.01)
     assert f.update_gravity([0, 0, -G], 0.01)
@@ -364,3 +366,139 @@ def test_triad_recovers_the_attitude():
     assert abs(abs(qe @ q) - 1) < 1e-12
     with pytest.raises(PolnavError):
         triad(down, down, down, down)
+
+
+def test_vector_update_consistent_with_a_wide_uncertainty_about_the_sun_axis():
+    """After fast rotation the attitude about the sun direction is poorly known (10 deg) while
+    the sun is measured to 0.2 deg. The UKF's sun update must stay consistent (NEES about 3,
+    like the EKF): its sigma points once used the model's residual at ``q_hat (x) Exp(dtheta_i)``,
+    whose invariant axis is the predicted sun direction rather than the measured one, and with
+    the innovation angle that tilt leaked the sun-axis uncertainty into the observed components
+    (NEES about 8, and on real IMU data 2.5 times the EKF's error)."""
+    from polnav.filter.ekf import ErrorStateEKF
+    from polnav.filter.imu_noise import DEFAULT_IMU
+    from polnav.filter.models import VectorModel
+    from polnav.filter.ukf import UsqueUKF, _vector_sigmas
+
+    rng = np.random.default_rng(0)
+    sa, sp, sn = 10 * DEG, 2 * DEG, 0.2 * DEG
+    nees = {"ekf": [], "ukf": []}
+    for _ in range(150):
+        qt = Q.normalize(rng.standard_normal(4))
+        m = Q.rotate_inverse(qt, SUN_NED)
+        t1 = np.cross(m, [1.0, 0, 0])
+        t1 /= np.linalg.norm(t1)
+        B = np.column_stack([m, t1, np.cross(m, t1)])
+        P3 = B @ np.diag([sa**2, sp**2, sp**2]) @ B.T
+        P = np.zeros((6, 6))
+        P[:3, :3] = P3
+        P[3:, 3:] = np.eye(3) * 1e-6
+        d = np.linalg.cholesky(P3) @ rng.standard_normal(3)
+        qh = tuple(Q.multiply(qt, Q.from_rotvec(-d)))  # q_true = q_hat (x) Exp(d)
+        mm = m + B[:, 1:] @ (sn * rng.standard_normal(2))
+        model = VectorModel(mm, SUN_NED, sn**2 * (np.eye(3) - np.outer(mm, mm) / (mm @ mm)))
+        if len(nees["ukf"]) == 0:  # noise-free: the measured value is the sigma function at the truth
+            exact = VectorModel(m, SUN_NED, sn**2 * np.eye(3))
+            z, hs = _vector_sigmas(exact, qh, np.vstack([d, np.zeros(3)]))
+            assert np.allclose(hs[0], z, atol=1e-12) and np.allclose(hs[1], 0.0)
+        for kind, be in (("ekf", ErrorStateEKF(DEFAULT_IMU)), ("ukf", UsqueUKF(DEFAULT_IMU))):
+            be.reset(qh, np.zeros(3), P)
+            be.update(model)
+            err = Q.to_rotvec(Q.multiply(Q.conjugate(np.array(be.q)), qt))
+            nees[kind].append(err @ np.linalg.solve(be.P[:3, :3], err))
+    assert np.mean(nees["ekf"]) < 4.0
+    assert np.mean(nees["ukf"]) < 4.0
+
+
+def _tilt_err(q_est, q_true):
+    """Angle (rad) between the estimated and the true body down directions."""
+    d_est = np.array([Q.rotate_inverse(q, [0.0, 0.0, 1.0]) for q in np.atleast_2d(q_est)])
+    d_true = np.array([Q.rotate_inverse(q, [0.0, 0.0, 1.0]) for q in np.atleast_2d(q_true)])
+    return np.arccos(np.clip(np.sum(d_est * d_true, axis=-1), -1.0, 1.0))
+
+
+def test_inertial_gravity_averages_out_linear_acceleration_that_biases_the_block_mode():
+    """An IMU 0.2 m off the axis of a body spinning at 2 rad/s (a centripetal acceleration that is
+    constant in body, zero-mean in NED) and shaken in NED (zero-mean): every block's gravity
+    direction is tilted by the centripetal term (~5 deg here), the average over tau in the
+    gyro-turned frame only by what survives it, ``a_c`` turned and shrunk by ``1 / (1 + i w tau)``
+    (~0.9 deg at tau = 3 s)."""
+    w = np.array([0.4, -0.3, 2.0])
+    tr = Truth(w=w, T=40.0, rate=100.0, seed=7, arw=0.005 * DEG)
+    a_cen = np.cross(w, np.cross(w, [0.2, 0.1, 0.0]))
+    shake_ned = (np.outer(np.sin(2 * math.pi * 1.3 * tr.t), [1.5, 0.0, 0.0])
+                 + np.outer(np.sin(2 * math.pi * 0.7 * tr.t + 1.0), [0.0, 1.0, 0.8]))
+    f_true = tr.acc()
+    acc = tr.acc(sigma=0.05) + a_cen + tr.R(tr.t).inv().apply(shake_ned)
+    tau = 3.0
+
+    def tilt_by(extra):  # RMS tilt of the specific force direction by a body-frame extra term
+        fe = f_true + extra
+        c = np.sum(f_true * fe, axis=1) / np.linalg.norm(f_true, axis=1) / np.linalg.norm(fe, axis=1)
+        return float(np.sqrt(np.mean(np.arccos(np.clip(c, -1.0, 1.0)) ** 2)))
+
+    s = np.arange(0.0, 10 * tau, 0.005)
+    wts = np.exp(-s / tau) / np.exp(-s / tau).sum()
+    resid = wts @ Rotation.from_rotvec(-np.outer(s, w)).apply(a_cen)  # the average's steady state
+    pred_block, pred_avg = tilt_by(a_cen), tilt_by(resid)
+    assert pred_block > 4.0 * DEG and pred_avg < 0.2 * pred_block
+    q0 = Q.multiply(tr.q(0.0), Q.from_rotvec([3 * DEG, -2 * DEG, 0.0]))
+    # no turn-rate inflation (the same for both): the spin is not a coordinated turn here
+    kw = {"q_nb0": q0, "gravity_rate_tol": 100.0, "gyro_bias_walk": 1e-7, "gravity_tau_s": tau}
+    err = {}
+    for mode in ("block", "inertial"):
+        h = run_filter(tr.t, tr.gyro, acc, (), gravity_mode=mode, **kw)
+        late = h.t > 20.0
+        err[mode] = float(np.sqrt(np.mean(_tilt_err(h.q_nb[late], tr.q(h.t[late])) ** 2)))
+        assert h.health["gravity_accepted"] > 0
+    msg = {k: v / DEG for k, v in err.items()}
+    assert err["block"] > 0.8 * pred_block, msg
+    assert err["inertial"] < pred_avg + 0.3 * DEG and err["inertial"] < 0.25 * err["block"], msg
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_inertial_gravity_with_delayed_observations_replays_exactly(kind):
+    """gravity_mode='inertial': late sun vectors (fused by replay, which re-runs the averaged
+    gravity samples after them) and late accelerometer samples give the zero-latency result."""
+    tr = Truth(T=5.0, rate=200.0, seed=4, arw=0.01 * DEG, bias=(0.2 * DEG, 0, 0))
+    acc = tr.acc(sigma=0.3)
+    late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
+    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
+    kw = {"kind": kind, "q_nb0": tr.q(0.0), "gravity_mode": "inertial", "gravity_tau_s": 1.0}
+    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
+    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
+    n = len(late)
+    assert h1.health["delayed"] == n and h1.health["sun_accepted"] == n
+    assert h0.health["gravity_accepted"] == h1.health["gravity_accepted"] >= 10
+    sig = np.sqrt(np.diag(h1.P[-1])[:3])
+    assert np.all(np.abs(att_err(h1.q_nb[-1], h0.q_nb[-1])) < 1e-6 * sig)
+    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
+    # the averages were fused at the same times (the innovations recorded differ: they are the
+    # first fusion's, before the late sun vector corrected the state)
+    assert np.allclose(h1.innovations("gravity")["innov_t"], h0.innovations("gravity")["innov_t"])
+    assert np.abs(h1.q_nb - h0.q_nb).max() > 1e-6
+
+    # accelerometer samples 50 ms late (each inserted at its own time by replay): the same end
+    def feed(delay):
+        f = AttitudeFilter(kind, gravity_mode="inertial", gravity_tau_s=1.0)
+        f.initialize(tr.q(0.0), t=0.0)
+        pending = []
+        for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
+            f.predict(g, ti)
+            if i % 4 == 3:
+                pending.append((ti + delay, ti, acc[i]))
+            while pending and pending[0][0] <= ti + 1e-12:
+                _, ts, a = pending.pop(0)
+                f.update_gravity(a, ts)
+            for o in now:
+                if abs(o.t - ti) < 0.5 / 200:
+                    f.update(o)
+        for _, ts, a in pending:  # the last ones arrive after the gyro's end
+            f.update_gravity(a, ts)
+        for _, ts, a in pending:  # the last ones arrive after the gyro's end
+            f.update_gravity(a, ts)
+        return f
+
+    f0, f1 = feed(0.0), feed(0.05)
+    assert f1.health["delayed"] > 50 and f1.health["gravity_accepted"] == f0.health["gravity_accepted"]
+    assert np.all(np.abs(att_err(f1.q_nb, f0.q_nb)) < 1e-6 * np.sqrt(np.diag(f0.P)[:3]))

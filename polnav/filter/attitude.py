@@ -31,7 +31,61 @@ Behaviour (all counted in :attr:`AttitudeFilter.health`):
   by up to ``dev`` rad (``gravity_acc_tol = gravity_sigma_rad``), and a coordinated turn at
   ``rate`` and airspeed ``V`` by ``atan(V rate / g)`` (``gravity_rate_tol = gravity_sigma_rad g / V``,
   0.02 rad/s for ``V`` = 15 m/s, a small UAV). Between manoeuvres the gravity direction holds
-  roll and pitch; during them the gyro does.
+  roll and pitch; during them the gyro does. This is ``gravity_mode="block"``: every
+  accelerometer sample (block mean) given to :meth:`AttitudeFilter.update_gravity` is an update.
+- **Averaged gravity** (``gravity_mode="inertial"``, the default, VQF-style): the samples are instead averaged
+  over ``gravity_tau_s`` in a quasi-inertial frame, so that zero-mean linear accelerations (a
+  hand-held or vibrating body, the centripetal acceleration of an IMU off the rotation axis)
+  cancel, and the average's direction is fused every ``gravity_fuse_every_s`` (``tau/3``).
+  The average is kept in the *current body frame, turned by the gyro only*: with
+  ``dR_k = Exp((omega_k - b_hat) dt_k)`` the body rotation of a propagation step and ``a_k`` the
+  samples (body specific force), ``abar <- dR_k.T abar`` at every step and, at a sample,
+  ``W <- c W + (1 - c)``, ``abar <- abar + (1 - c)/W (a_k - abar)`` with ``c = exp(-dt/tau)``
+  (an exponential average normalized by its weight ``W``, so it starts as a plain mean). So
+  ``abar(t) = sum_k w_k R_bt_bk a_k`` with ``R_bt_bk`` the gyro-integrated rotation from the
+  body at ``t_k`` to the body at ``t``. In NED with the filter's attitude,
+  ``a_ned_avg = R_hat(t) abar(t) = sum_k w_k R_hat(t) R_bt_bk a_k``: this is the average of the
+  samples expressed in NED with the attitudes ``R_hat(t) R_bt_bk`` -- the *current* estimate carried
+  back by the gyro -- i.e. the NED average formed with the past estimates and then corrected by
+  every state correction made since (which VQF does by rotating its filter state). Nothing stored
+  depends on past attitude estimates, so corrections, realignments and replays need no fix-up.
+  The measurement is the tilt of ``a_ned_avg`` from the vertical: with ``R = R_hat Exp(dtheta)``,
+  ``R_hat.T down_ned ~ Exp(dtheta) (-abar/|abar|)``, whose world-frame form is the tilt of
+  ``-a_ned_avg`` from down equal to the horizontal part of ``R_hat dtheta`` (2 DOF, ``H`` maps the
+  body error to the world error ``R_hat dtheta``); in body coordinates it is the ordinary gravity
+  direction model (:func:`~polnav.filter.models.gravity_model`) on ``-abar`` (the same residual,
+  ``H = T.T`` in the tangent basis of ``abar``, rotated by ``R_hat.T``). Its variance (rad^2, per
+  tangent axis)::
+
+      sigma^2 = gravity_avg_sigma_rad^2 + (s2 T_c/(T_c + tau) + v2)/g^2 + dev^2
+                + tau^2 sigma_b^2 + turn^2
+
+  - ``s2``: the linear acceleration the average still holds, from the exponentially weighted
+    (``tau``) spread ``|f - abar|^2`` of a fast average ``f`` (time constant 0.1 s, also kept
+    gyro-turned) about ``abar``: an exponentially correlated acceleration of variance ``s2`` and
+    correlation time ``T_c = gravity_acc_corr_s`` leaves ``s2 T_c/(T_c + tau)`` in the average;
+  - ``v2``: the faster (white: vibration, sensor noise) part, the weighted ``|a_k - f|^2`` times
+    ``dt/(2 tau)`` (the variance of an exponential average of white samples ``dt`` apart);
+  - ``dev = ||abar| - g|/g``: a sustained acceleration;
+  - ``sigma_b``: the largest gyro-bias standard deviation across ``abar`` (of ``T.T P_bb T``; a
+    bias error ``db`` turns a sample of age ``s`` by ``db s``, the weighted mean age is ``tau``;
+    a bias along ``abar`` does not tilt it);
+  - ``turn = atan(V |wbar| / g) / sqrt(1 + (|wbar| tau)^2)``: the coordinated-turn tilt of the
+    block mode (``V = gravity_sigma_rad g / gravity_rate_tol``) at the *average* body rate
+    ``wbar`` (bias-corrected, averaged like ``abar`` in the gyro-turned frame, so it cancels for
+    an oscillating hand-held motion and persists for a sustained turn), shrunk by the turning of
+    the centripetal force over the average (an exponential average of a vector turning at ``w``
+    is ``1/(1 + i w tau)`` of it).
+
+  Successive averages share most of their samples (correlation ``rho = exp(-dt_fuse/tau)``
+  between fusions), so ``R = sigma^2 (1 + rho)/(1 - rho)``: the information per unit time of the
+  sequence treated as independent is then that of the correlated one. Samples are accumulated
+  whatever their magnitude; a fusion is skipped (``gravity_skipped``) when ``dev >
+  gravity_max_dev``. Limits: a linear acceleration constant in body while the body spins at ``w``
+  (IMU off the axis) is only reduced to ``1/|1 + i w tau|`` of its tilt; a sustained acceleration
+  slower than ``tau`` (a long turn's onset, a speed-up) is not averaged out at all. The event
+  snapshot holds the average too, so late observations replay it exactly; a late accelerometer
+  sample is inserted at its own time likewise.
 - **Initialization**: from a given ``q_nb``, or (``initialize()`` / by default) by TRIAD from the
   first gravity direction (primary; or a roll/pitch observation) and the first sun vector
   (secondary; or a heading or magnetometer observation). Gyro samples before that keep the latest
@@ -65,10 +119,12 @@ from polnav.filter.models import (
     gravity_model,
     heading_model,
     roll_pitch_model,
+    tangent_basis,
 )
 from polnav.filter.observation import Observation
 from polnav.filter.quaternion import (
     euler_zyx_s,
+    exp_s,
     from_euler_zyx,
     from_matrix,
     normalize_s,
@@ -79,6 +135,9 @@ from polnav.filter.ukf import UsqueUKF
 __all__ = ["AttitudeFilter", "run_filter", "triad"]
 
 DEG = math.pi / 180.0
+#: the time constant (s) of the fast average whose spread about the slow one is the linear
+#: acceleration of the inertial gravity mode (faster sample-to-sample noise is treated as white)
+_GAV_FAST_S = 0.1
 _REALIGN_KINDS = ("sun", "heading", "mag")
 
 
@@ -142,6 +201,12 @@ class AttitudeFilter:
     - ``max_delay_s`` (0.3): how far in the past an observation may be stamped.
     - ``gravity_sigma_rad`` (0.03), ``gravity_acc_tol`` (0.03), ``gravity_rate_tol`` (0.02 rad/s),
       ``gravity_max_dev`` (0.5), ``g`` (9.80665): the adaptive gravity update.
+    - ``gravity_mode`` (``"inertial"``): ``"block"`` fuses every accelerometer sample given to
+      :meth:`update_gravity`; ``"inertial"`` averages them in the gyro-turned body frame and fuses
+      the average (module docstring), with ``gravity_tau_s`` (1), ``gravity_fuse_every_s``
+      (``None``: ``tau/3``), ``gravity_avg_sigma_rad`` (0.005, the floor), ``gravity_acc_corr_s``
+      (0.5, the correlation time of the linear acceleration). ``health["gravity_samples"]``
+      counts the samples averaged, ``gravity_accepted`` / ``_rejected`` the fusions.
     - ``ukf_alpha``, ``ukf_beta``, ``ukf_kappa`` (0.5, 2, 0): Merwe's sigma-point parameters.
     - ``history_every`` (0): record the state every n-th propagation step in :attr:`history`
       (0: no state rows; innovations are recorded whenever ``history_every > 0``).
@@ -164,6 +229,11 @@ class AttitudeFilter:
         gravity_acc_tol: float = 0.03,
         gravity_rate_tol: float = 0.02,
         gravity_max_dev: float = 0.5,
+        gravity_mode: str = "inertial",
+        gravity_tau_s: float = 1.0,
+        gravity_fuse_every_s: float | None = None,
+        gravity_avg_sigma_rad: float = 0.005,
+        gravity_acc_corr_s: float = 0.5,
         g: float = G0,
         ukf_alpha: float = 0.5,
         ukf_beta: float = 2.0,
@@ -198,6 +268,9 @@ class AttitudeFilter:
             ("gravity_acc_tol", gravity_acc_tol),
             ("gravity_rate_tol", gravity_rate_tol),
             ("gravity_max_dev", gravity_max_dev),
+            ("gravity_tau_s", gravity_tau_s),
+            ("gravity_avg_sigma_rad", gravity_avg_sigma_rad),
+            ("gravity_acc_corr_s", gravity_acc_corr_s),
             ("g", g),
         ):
             if not (math.isfinite(float(v)) and float(v) > 0):
@@ -225,6 +298,19 @@ class AttitudeFilter:
         self.gravity_acc_tol = float(gravity_acc_tol)
         self.gravity_rate_tol = float(gravity_rate_tol)
         self.gravity_max_dev = float(gravity_max_dev)
+        if gravity_mode not in ("block", "inertial"):
+            raise PolnavError(f"gravity_mode must be 'block' or 'inertial', got {gravity_mode!r}")
+        self.gravity_mode = gravity_mode
+        self.gravity_tau = float(gravity_tau_s)
+        fe = self.gravity_tau / 3.0 if gravity_fuse_every_s is None else float(gravity_fuse_every_s)
+        if not (math.isfinite(fe) and fe > 0):
+            raise PolnavError(f"gravity_fuse_every_s must be a finite number > 0, got {gravity_fuse_every_s!r}")
+        self.gravity_fuse_every = fe
+        self.gravity_avg_sigma = float(gravity_avg_sigma_rad)
+        self.gravity_acc_corr = float(gravity_acc_corr_s)
+        rho = math.exp(-fe / self.gravity_tau)
+        self._gav_inflation = (1.0 + rho) / (1.0 - rho)
+        self._gav_corr = self.gravity_acc_corr / (self.gravity_acc_corr + self.gravity_tau)
         self.g = float(g)
         self.history_every = int(history_every)
         self.history = FilterHistory()
@@ -243,6 +329,8 @@ class AttitudeFilter:
         self._consecutive = dict.fromkeys(_REALIGN_KINDS, 0)
         self._pending: dict = {}  # kind -> (t, model) for the initialization from observations
         self._last_down: tuple[float, np.ndarray] | None = None  # (t, body down) from gravity
+        # inertial gravity mode: (W, abar (body, gyro-turned), s2, t_last_sample, t_next_fusion)
+        self._gav: tuple | None = None
         h = self._health
         h.clear()
         h.update(
@@ -256,6 +344,7 @@ class AttitudeFilter:
             delayed=0,
             realignments=0,
             gravity_skipped=0,
+            gravity_samples=0,
         )
         for k in ("sun", "heading", "roll_pitch", "gravity", "mag"):
             h[f"{k}_accepted"] = 0
@@ -396,6 +485,18 @@ class AttitudeFilter:
             self.history.record_state(t, be.q, be.b, be.P)
 
     def _propagate(self, w: np.ndarray, t: float) -> None:
+        gav = self._gav
+        if gav is not None:
+            # abar <- dR.T abar with dR the step's body rotation (the backend's own increment)
+            dt = t - self._t
+            b = self._be.b
+            dq = exp_s((float(w[0]) - b[0]) * dt, (float(w[1]) - b[1]) * dt, (float(w[2]) - b[2]) * dt)
+            # the average body rate (same frame, same weights; bias-corrected)
+            c = math.exp(-dt / self.gravity_tau)
+            wb = rotate_inverse_s(dq, gav[5])
+            wb = tuple(c * u + (1.0 - c) * (float(w[i]) - b[i]) for i, u in enumerate(wb))
+            self._gav = (gav[0], rotate_inverse_s(dq, gav[1]), gav[2], gav[3], gav[4], wb,
+                         rotate_inverse_s(dq, gav[6]), gav[7])
         self._be.predict(w, t - self._t)
         self._t = t
         self._last_gyro = w
@@ -404,7 +505,7 @@ class AttitudeFilter:
     def _push_event(self, t: float, ev) -> None:
         """Remember the state after ``ev`` at time ``t`` (for delayed observations)."""
         evs = self._events
-        evs.append((t, ev, self._be.get_state(), self._last_gyro))
+        evs.append((t, ev, self._be.get_state(), self._last_gyro, self._gav))
         horizon = t - self.max_delay_s - 1e-9
         while len(evs) > 1 and evs[1][0] <= horizon:
             evs.popleft()
@@ -442,6 +543,13 @@ class AttitudeFilter:
         adaptive noise of the module docstring (``sigma_rad``: its base, default
         ``gravity_sigma_rad``). Samples far from 1 g are skipped (counted, returns False)."""
         a = _vec3(acc_m_s2, "acc_m_s2")
+        if self.gravity_mode == "inertial" and self.initialized and self._t is not None:
+            if sigma_rad is not None:
+                raise PolnavError("update_gravity: sigma_rad is not used with gravity_mode='inertial'")
+            if float(a @ a) == 0:
+                self._health["gravity_skipped"] += 1
+                return False
+            return self._at_time("gravity", t, lambda: self._acc_step(a))
         n = float(np.linalg.norm(a))
         dev = abs(n - self.g) / self.g
         if n == 0 or dev > self.gravity_max_dev:
@@ -482,8 +590,13 @@ class AttitudeFilter:
         if not self.initialized:
             tt = _time(t) if t is not None else (self._t_pre if self._t_pre is not None else 0.0)
             return self._try_init(kind, model, tt)
+        return self._at_time(kind, t, lambda: self._fuse_now(kind, model))
+
+    def _at_time(self, kind: str, t, action) -> bool:
+        """Run ``action`` (an update at the current state, which records its event) at time
+        ``t``: now, after holding the rate a little ahead, or in the past by replay."""
         if t is None or self._t is None:
-            return self._fuse_now(kind, model)
+            return action()
         t = _time(t)
         now = self._t
         if t > now + 1e-9:
@@ -493,53 +606,116 @@ class AttitudeFilter:
                 return False
             # slightly ahead of the gyro: hold the latest rate up to the measurement time
             self._propagate(self._last_gyro, t)
-            return self._fuse_now(kind, model)
+            return action()
         if t >= now - 1e-9:
-            return self._fuse_now(kind, model)
+            return action()
         if t < now - self.max_delay_s - 1e-9 or not self._events or self._events[0][0] > t + 1e-9:
             self._health["too_old"] += 1
             self._health[f"{kind}_rejected"] += 1
             return False
-        return self._fuse_delayed(kind, model, t)
+        return self._fuse_delayed(action, t)
 
-    def _fuse_delayed(self, kind: str, model, t: float) -> bool:
+    def _fuse_delayed(self, action, t: float) -> bool:
         evs = self._events
         i = len(evs) - 1
         while i > 0 and evs[i][0] > t + 1e-9:
             i -= 1
         later = [evs.pop() for _ in range(len(evs) - 1 - i)][::-1]
-        t0, _, state, gyro = evs[-1]
+        t0, _, state, gyro, gav = evs[-1]
         self._be.set_state(state)
+        self._gav = gav
         self._t = t0
         # the gyro sample that covers (t0, t1] is the next one
-        nxt = next((e[1][1] for e in later if e[1] is not None and e[1][0] == "gyro"), gyro)
-        self._last_gyro = nxt
+        # (at t0 itself the snapshot's own sample stays the latest rate)
+        self._last_gyro = gyro
         if t > t0 + 1e-9:
+            nxt = next((e[1][1] for e in later if e[1] is not None and e[1][0] == "gyro"), gyro)
+            self._last_gyro = nxt
             self._propagate(nxt, t)
         self._health["delayed"] += 1
-        accepted = self._fuse_now(kind, model)
+        accepted = action()
         self._replaying = True
         try:
-            for te, ev, _, _ in later:
+            for te, ev, _, _, _ in later:
                 if ev is None:
                     continue
                 if ev[0] == "gyro":
                     if te > self._t + 1e-12:
                         self._propagate(ev[1], te)
+                elif ev[0] == "acc":
+                    self._acc_step(ev[1])
                 else:
                     self._fuse_now(ev[1], ev[2], replay=True)
         finally:
             self._replaying = False
         return accepted
 
-    def _fuse_now(self, kind: str, model, replay: bool = False) -> bool:
+    def _acc_step(self, a: np.ndarray) -> bool:
+        """Inertial gravity mode: add the sample ``a`` (body, now) to the average and fuse the
+        average when due (module docstring); records an ``("acc", a)`` event (its replay
+        repeats both). Returns whether a fusion happened and was accepted."""
+        t = self._t
+        gav = self._gav
+        tau = self.gravity_tau
+        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+        if gav is None:
+            W, (mx, my, mz), s2, t_next = 1.0, (ax, ay, az), 0.0, t + self.gravity_fuse_every
+            wb = tuple(float(self._last_gyro[i]) - self._be.b[i] for i in range(3))
+            fast, v2 = (ax, ay, az), 0.0
+        else:
+            W0, (mx, my, mz), s2, t_last, t_next, wb, fast, v2 = gav
+            ds = max(t - t_last, 0.0)
+            c = math.exp(-ds / tau)
+            W = c * W0 + (1.0 - c)
+            k = (1.0 - c) / W
+            # the fast average (vibration removed) and the raw spread about it
+            cf = math.exp(-ds / _GAV_FAST_S)
+            ex, ey, ez = ax - fast[0], ay - fast[1], az - fast[2]
+            fast = (fast[0] + (1.0 - cf) * ex, fast[1] + (1.0 - cf) * ey, fast[2] + (1.0 - cf) * ez)
+            v2 = c * v2 + (1.0 - c) * (ex * ex + ey * ey + ez * ez) * ds / (2.0 * tau)
+            dx, dy, dz = ax - mx, ay - my, az - mz
+            mx, my, mz = mx + k * dx, my + k * dy, mz + k * dz
+            dx, dy, dz = fast[0] - mx, fast[1] - my, fast[2] - mz
+            s2 = c * s2 + (1.0 - c) * (dx * dx + dy * dy + dz * dz)
+        h = self._health
+        if not self._replaying:
+            h["gravity_samples"] += 1
+        accepted = False
+        if t >= t_next - 1e-9:
+            t_next = max(t_next + self.gravity_fuse_every, t + 0.5 * self.gravity_fuse_every)
+            n = math.sqrt(mx * mx + my * my + mz * mz)
+            g = self.g
+            dev = abs(n - g) / g
+            if n == 0 or dev > self.gravity_max_dev:
+                if not self._replaying:
+                    h["gravity_skipped"] += 1
+            else:
+                # the bias error across the average (a bias along it does not tilt it)
+                Tb = tangent_basis((mx / n, my / n, mz / n))
+                sb2 = float(np.linalg.eigvalsh(Tb.T @ self._be.P[3:, 3:] @ Tb)[-1])
+                # a sustained turn at the average rate wbar: the coordinated-turn tilt
+                # atan(V wbar / g) (V = gravity_sigma g / gravity_rate_tol, the block mode's),
+                # reduced by the turning of the centripetal force over the average
+                wn = math.sqrt(wb[0] ** 2 + wb[1] ** 2 + wb[2] ** 2)
+                turn = math.atan(self.gravity_sigma * wn / self.gravity_rate_tol) / math.sqrt(1.0 + (wn * tau) ** 2)
+                var = (self.gravity_avg_sigma**2 + (s2 * self._gav_corr + v2) / (g * g) + dev * dev
+                       + tau * tau * sb2 + turn * turn) * self._gav_inflation
+                m = gravity_model(np.array((mx, my, mz)), math.sqrt(var))
+                self._last_down = (t, m.m)
+                accepted = self._fuse_now("gravity", m, record=False)
+        self._gav = (W, (mx, my, mz), s2, t, t_next, wb, fast, v2)
+        self._push_event(t, ("acc", a))
+        return accepted
+
+    def _fuse_now(self, kind: str, model, replay: bool = False, record: bool = True) -> bool:
         be = self._be
         nis, y, S = be.update(model)
         ratio = nis / self._gate[model.dim]
         accepted = bool(ratio <= 1.0) and math.isfinite(nis)
         if not accepted:
             be.restore()
-        self._push_event(self._t, ("obs", kind, model))
+        if record:
+            self._push_event(self._t, ("obs", kind, model))
         if replay or self._replaying:
             return accepted
         h = self._health
