@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-BENCH_NAMES = ("sun", "render", "stokes", "calibration", "compass")
+BENCH_NAMES = ("sun", "render", "stokes", "calibration", "compass", "filter")
 
 
 def best_time(fn: Callable[[], object], repeat: int) -> float:
@@ -214,8 +214,15 @@ def bench_compass(repeat: int, n_cases: int = 30) -> list[tuple[str, str]]:
     return rows
 
 
+def bench_filter(repeat: int) -> list[tuple[str, str]]:
+    """The attitude filter's evaluation of issue 5 (:func:`polnav.evaluation.bench_filter`)."""
+    from polnav.evaluation import bench_filter as run
+
+    return run(repeat)
+
+
 BENCHES = {"sun": bench_sun, "render": bench_render, "stokes": bench_stokes, "calibration": bench_calibration,
-           "compass": bench_compass}
+           "compass": bench_compass, "filter": bench_filter}
 
 
 def run_benchmarks(names: list[str], repeat: int = 5) -> list[tuple[str, str]]:

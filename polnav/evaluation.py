@@ -28,6 +28,7 @@ import sys
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -312,6 +313,9 @@ def _map(fn, jobs: list, workers: int, what: str) -> list:
 #: sun updates, 2 to 2.5 times that in the 200 ms latency case (its replays); the flights take
 #: ~4.5 minutes, BROAD ~25 s, the speed bench ~12 s. 30 s at 200 Hz would take four times as long. Raise these when the
 #: filters get faster.
+#: The residual accelerometer offset after an autopilot's accelerometer calibration (assumed;
+#: the ICM-42688-P's datasheet zero-g offset, which the default flights draw, is +-20 mg).
+CALIBRATED_ACCEL_MG = 3.0
 BENCH_FLIGHT_DURATION_S = 15.0
 BENCH_FLIGHT_IMU_RATE_HZ = 100.0
 
@@ -576,6 +580,18 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
             rows.append((f"{head}: RMSE ratio vs no latency: heading, total (pooled); total (median per flight)",
                          (f"{r['heading_rmse_ratio_vs_no_latency']:.2f}, {r['total_rmse_ratio_vs_no_latency']:.2f}; "
                          f"{r['total_rmse_ratio_vs_no_latency_median']:.2f}")))
+    # the same flights after an accelerometer calibration: the tilt error an offset leaves maps
+    # into heading through the sun (about tan(sun elevation) times it)
+    from polnav.flightsim import GRAVITY_M_S2, ICM42688P
+
+    imu = replace(ICM42688P, accel_turn_on_bias=CALIBRATED_ACCEL_MG * 1e-3 * GRAVITY_M_S2)
+    case = f"clear, accelerometer offset {CALIBRATED_ACCEL_MG:g} mg"
+    for r in evaluate_flights(nf, workers=workers, cases=((case, 0.0, 0.0),), flight_kwargs={"imu": imu}):
+        head = (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
+                f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
+        rows.append((f"{head}: heading / roll / pitch RMSE",
+                     f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
+        rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
     for r in bench_filter_speed(repeat=max(1, repeat)):
         rows.append((f"filter {r['kind']}: predict / update_gravity / update_sun",
                      f"{r['predict_us']:.0f} / {r['update_gravity_us']:.0f} / {r['update_sun_us']:.0f} us"))

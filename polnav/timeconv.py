@@ -26,9 +26,9 @@ from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
 
-__all__ = ["to_posix_seconds", "to_iso_utc"]
+__all__ = ["to_iso_utc", "to_posix_seconds"]
 
-_EPOCH = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
+_EPOCH = _dt.datetime(1970, 1, 1, tzinfo=_dt.UTC)
 _UTC_RULE = (
     "times must carry a zone: add a zone such as +00:00 or Z, "
     "or pass numpy.datetime64 which is taken as UTC"

@@ -6,6 +6,7 @@ Prints the median and largest sun-vector error and the mean squared Mahalanobis 
 error under the reported covariance (2 expected for an honest rank-2 covariance).
 """
 import numpy as np
+
 from polnav.camera.camera import Camera
 from polnav.camera.inverse import stokes_image
 from polnav.camera.presets import default_fisheye_spec
@@ -13,6 +14,7 @@ from polnav.camera.render import NoiseSpec, Scene, render_frames
 from polnav.compass.sun_vector import estimate_sun_vector
 from polnav.geometry import direction_ned, euler_zyx_to_matrix
 from polnav.sky.rayleigh import RayleighSky
+
 rng = np.random.default_rng(3)
 cam = Camera(default_fisheye_spec(612, 512, bit_depth=12))
 res = {k: [] for k in ("superpixel", "interpolate")}

@@ -8,7 +8,12 @@ from polnav.camera.camera import Camera
 from polnav.camera.polarizer import DofpLayout, analyzer_intensity
 from polnav.camera.presets import default_fisheye_spec
 from polnav.camera.stokes import stokes_from_aop_dop
-from polnav.geometry import R_BODY_CAMERA_UP, direction_ned, euler_zyx_to_matrix, matrix_to_euler_zyx
+from polnav.geometry import (
+    R_BODY_CAMERA_UP,
+    direction_ned,
+    euler_zyx_to_matrix,
+    matrix_to_euler_zyx,
+)
 from polnav.sky.model import rayleigh_dop, rayleigh_e_vector
 
 rng = np.random.default_rng(11)

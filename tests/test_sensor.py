@@ -182,7 +182,7 @@ def test_thesis_noise_clips_to_unit_range_and_validates():
     img = np.array([0.0, 1.0] * 5000)
     J = thesis_gaussian_noise(img, 0.0, 0.5, rng=3)
     assert J.min() == 0.0 and J.max() == 1.0
-    assert np.all((thesis_speckle_noise(np.ones(1000), 1.0, rng=3) <= 1.0))
+    assert np.all(thesis_speckle_noise(np.ones(1000), 1.0, rng=3) <= 1.0)
     with pytest.raises(PolnavError, match=r"\[0, 1\]"):
         thesis_gaussian_noise(np.array([255.0]), 0.0, 0.01)
     with pytest.raises(PolnavError, match="variance"):

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from polnav.errors import PolnavError
 from polnav.geometry import direction_ned, rotate_about_axis, zenith_azimuth_ned
@@ -11,8 +12,13 @@ from polnav.sky.clouds import CloudySky, fibonacci_hemisphere
 from polnav.sky.luminance import relative_luminance
 from polnav.sky.model import Ground, sky_and_ground
 from polnav.sky.rayleigh import (
-    RayleighSky, thesis_aop, thesis_aop_vector, thesis_dop, thesis_incident_stokes,
-    thesis_local_frame, wrap_half_pi,
+    RayleighSky,
+    thesis_aop,
+    thesis_aop_vector,
+    thesis_dop,
+    thesis_incident_stokes,
+    thesis_local_frame,
+    wrap_half_pi,
 )
 
 rng = np.random.default_rng(7)

@@ -9,7 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from polnav.errors import PolnavError
-from polnav.sun import SolarPosition, delta_t_espenak_meeus, solar_position, sun_vector_ned
+from polnav.sun import (
+    SolarPosition,
+    delta_t_espenak_meeus,
+    solar_position,
+    sun_vector_ned,
+)
 from polnav.timeconv import to_iso_utc, to_posix_seconds
 
 T1950 = float(np.datetime64("1950-01-01T00:00:00", "s").astype(np.int64))
@@ -131,7 +136,7 @@ def test_all_time_forms_give_identical_positions():
     forms = [
         "2012-07-05T12:00:00.5+01:00",
         "2012-07-05T11:00:00.5Z",
-        dt.datetime(2012, 7, 5, 11, 0, 0, 500000, tzinfo=dt.timezone.utc),
+        dt.datetime(2012, 7, 5, 11, 0, 0, 500000, tzinfo=dt.UTC),
         dt.datetime(2012, 7, 5, 6, 0, 0, 500000, tzinfo=dt.timezone(dt.timedelta(hours=-5))),
         np.datetime64("2012-07-05T11:00:00.500", "ms"),
         np.datetime64("2012-07-05T11:00:00.500000000", "ns"),
@@ -172,7 +177,7 @@ def test_iso_utc_strings_read_back_to_the_same_seconds(seconds):
        st.integers(-14 * 60, 14 * 60))
 def test_aware_datetimes_iso_strings_and_datetime64_agree(whole, micros, offset_min):
     zone = dt.timezone(dt.timedelta(minutes=offset_min))
-    when = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc) + dt.timedelta(seconds=whole, microseconds=micros)
+    when = dt.datetime(1970, 1, 1, tzinfo=dt.UTC) + dt.timedelta(seconds=whole, microseconds=micros)
     local = when.astimezone(zone)
     as_datetime64 = np.datetime64(whole, "s") + np.timedelta64(micros, "us")
     values = to_posix_seconds([when, local, local.isoformat(), as_datetime64])

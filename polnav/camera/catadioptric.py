@@ -58,7 +58,7 @@ from polnav.optics import fresnel, mueller
 from polnav.optics.mirrors import Mirror, mirror_from_spec
 from polnav.parallel import map_chunks
 
-__all__ = ["CatadioptricLens", "StructuredInverse", "catadioptric_lens_from_spec", "DEFAULT_OCCLUSION_FRACTION"]
+__all__ = ["DEFAULT_OCCLUSION_FRACTION", "CatadioptricLens", "StructuredInverse", "catadioptric_lens_from_spec"]
 
 #: Default radius of the camera's own reflection, as a fraction of the rim's radius in pixels.
 DEFAULT_OCCLUSION_FRACTION = 0.05

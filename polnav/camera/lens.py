@@ -24,7 +24,7 @@ from polnav.camera.spec import CameraSpec
 from polnav.errors import PolnavError
 from polnav.geometry import unit
 
-__all__ = ["LensModel", "FisheyeLens", "PinholeLens", "build_lens"]
+__all__ = ["FisheyeLens", "LensModel", "PinholeLens", "build_lens"]
 
 _MAX_ITER = 100
 

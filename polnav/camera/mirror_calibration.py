@@ -51,8 +51,14 @@ from polnav.optics.mueller import (
     unpolarized_reflection_dop,
 )
 
-__all__ = ["MirrorNormals", "MirrorFit", "estimate_mirror_normals", "fit_mirror", "fit_mirror_normals",
-           "DEFAULT_FREE"]
+__all__ = [
+    "DEFAULT_FREE",
+    "MirrorFit",
+    "MirrorNormals",
+    "estimate_mirror_normals",
+    "fit_mirror",
+    "fit_mirror_normals",
+]
 
 #: Parameters :func:`fit_mirror` fits by default, per shape (the rest are held at ``initial``).
 DEFAULT_FREE: dict[str, tuple[str, ...]] = {

@@ -26,12 +26,12 @@ from polnav.camera.spec import SONY_PATTERN_DEG, PolarizerSpec
 from polnav.errors import PolnavError
 
 __all__ = [
-    "analyzer_intensity",
-    "analyzer_matrix",
-    "principal_transmittances",
     "DofpLayout",
     "StackLayout",
+    "analyzer_intensity",
+    "analyzer_matrix",
     "layout_from_spec",
+    "principal_transmittances",
 ]
 
 #: Bilinear kernel for one channel of a 2x2 mosaic, zero-filled between its samples.
@@ -105,7 +105,7 @@ class DofpLayout:
     Instances are immutable; the arrays they expose are read-only.
     """
 
-    __slots__ = ("_pattern_deg", "_angles_rad", "_cell_of_channel", "_channel_map")
+    __slots__ = ("_angles_rad", "_cell_of_channel", "_channel_map", "_pattern_deg")
 
     def __init__(self, pattern_deg: ArrayLike = SONY_PATTERN_DEG):
         p = np.asarray(pattern_deg, dtype=np.float64)

@@ -37,12 +37,12 @@ from polnav.errors import PolnavError
 from polnav.geometry import R_BODY_CAMERA_UP
 
 __all__ = [
-    "IMX250MZR_WIDTH",
     "IMX250MZR_HEIGHT",
     "IMX250MZR_PIXEL_PITCH_M",
+    "IMX250MZR_WIDTH",
+    "default_catadioptric_spec",
     "default_fisheye_spec",
     "default_pinhole_spec",
-    "default_catadioptric_spec",
 ]
 
 IMX250MZR_WIDTH = 2448

@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from polnav.camera.spec import CameraSpec, SensorSpec
 from polnav.errors import PolnavError
 
-__all__ = ["SensorModel", "thesis_gaussian_noise", "thesis_speckle_noise", "GAUSSIAN_SHOT_THRESHOLD_E"]
+__all__ = ["GAUSSIAN_SHOT_THRESHOLD_E", "SensorModel", "thesis_gaussian_noise", "thesis_speckle_noise"]
 
 #: Above this mean electron count shot noise is drawn from its Gaussian approximation
 #: ``N(lambda, lambda)`` instead of Poisson (relative error of the approximation's skewness

@@ -24,11 +24,11 @@ from polnav.errors import PolnavError
 
 __all__ = [
     "MAX_CONDITION",
-    "stokes_from_intensities",
     "aop_dop",
-    "stokes_from_aop_dop",
-    "stokes_covariance",
     "aop_sigma",
+    "stokes_covariance",
+    "stokes_from_aop_dop",
+    "stokes_from_intensities",
 ]
 
 #: Largest accepted condition number of the analyzer matrix ``A`` (``n x 3``). The best sets

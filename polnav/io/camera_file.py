@@ -81,7 +81,7 @@ from polnav.camera.spec import (
 from polnav.errors import PolnavError
 from polnav.geometry import R_BODY_CAMERA_UP, check_rotation
 
-__all__ = ["load_camera", "parse_camera", "camera_to_dict", "save_camera"]
+__all__ = ["camera_to_dict", "load_camera", "parse_camera", "save_camera"]
 
 _COMMON_KEYS = ("model", "width", "height", "polarizer", "bit_depth", "black_level", "R_body_camera", "sensor")
 _LENS_KEYS = ("K", "D", "fov_deg")

@@ -47,12 +47,12 @@ from polnav.errors import PolnavError
 
 __all__ = [
     "ALUMINIUM_INDEX",
+    "brewster_angle",
+    "check_incidence",
+    "check_index",
     "fresnel_coefficients",
     "fresnel_reflectance",
-    "brewster_angle",
     "principal_angle",
-    "check_index",
-    "check_incidence",
     "retardance_from_coefficients",
 ]
 

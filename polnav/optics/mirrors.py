@@ -39,11 +39,11 @@ from polnav.errors import PolnavError
 
 __all__ = [
     "MIRROR_SHAPES",
-    "Mirror",
-    "UniformMirror",
-    "SphericalMirror",
-    "ParabolicMirror",
     "HyperbolicMirror",
+    "Mirror",
+    "ParabolicMirror",
+    "SphericalMirror",
+    "UniformMirror",
     "mirror_from_spec",
 ]
 

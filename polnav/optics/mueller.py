@@ -58,19 +58,19 @@ from polnav.optics.fresnel import (
 )
 
 __all__ = [
-    "MIN_ABS_COS_DELTA",
     "MAX_INCIDENCE_RAD",
-    "rotator",
-    "partial_polarizer",
-    "retarder",
-    "specular_reflection",
-    "reflected_stokes",
+    "MIN_ABS_COS_DELTA",
+    "incidence_from_unpolarized_dop",
+    "incident_from_reflected",
     "linear_transfer",
     "linear_transfer_inverse",
-    "incident_from_reflected",
-    "unpolarized_reflection_dop",
     "max_unpolarized_dop",
-    "incidence_from_unpolarized_dop",
+    "partial_polarizer",
+    "reflected_stokes",
+    "retarder",
+    "rotator",
+    "specular_reflection",
+    "unpolarized_reflection_dop",
 ]
 
 #: Default of ``min_abs_cos_delta`` in :func:`incident_from_reflected`: S2 is recovered as

@@ -28,7 +28,13 @@ from numpy.typing import ArrayLike
 from polnav.errors import PolnavError
 from polnav.geometry import rotate_about_axis, zenith_azimuth_ned
 from polnav.sky.luminance import check_sky_parameters, relative_luminance
-from polnav.sky.model import SkyModel, SkyRadiance, check_directions, rayleigh_dop, rayleigh_e_vector
+from polnav.sky.model import (
+    SkyModel,
+    SkyRadiance,
+    check_directions,
+    rayleigh_dop,
+    rayleigh_e_vector,
+)
 
 
 def berry_ratio(dirs_ned: np.ndarray, sun_ned: np.ndarray, separation_rad: float) -> np.ndarray:

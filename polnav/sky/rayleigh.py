@@ -19,7 +19,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from polnav.sky.luminance import check_sky_parameters, relative_luminance
-from polnav.sky.model import SkyModel, SkyRadiance, check_directions, rayleigh_dop, rayleigh_e_vector
+from polnav.sky.model import (
+    SkyModel,
+    SkyRadiance,
+    check_directions,
+    rayleigh_dop,
+    rayleigh_e_vector,
+)
 
 
 @dataclass(frozen=True)
