@@ -23,13 +23,14 @@ import math
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from polnav.filter.backend import NominalState
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
 __all__ = ["ErrorStateEKF"]
 
 
-class ErrorStateEKF:
+class ErrorStateEKF(NominalState):
     """The EKF backend of :class:`polnav.filter.AttitudeFilter` (use that class).
 
     ``update(model)`` fuses one measurement model (:mod:`polnav.filter.models`) and returns
@@ -38,35 +39,13 @@ class ErrorStateEKF:
     kind = "ekf"
 
     def __init__(self, noise: ImuNoise) -> None:
+        super().__init__()
         self.noise = noise
         self.kf = ExtendedKalmanFilter(dim_x=6, dim_z=2)
         self.kf.x = np.zeros(6)
-        self.q = (1.0, 0.0, 0.0, 0.0)
-        self.b = np.zeros(3)
         self._F = np.eye(6)
         self._Q = np.zeros((6, 6))
-        self._saved = None
         self._H = {d: np.zeros((d, 6)) for d in (1, 2, 3)}
-
-    # -- state ------------------------------------------------------------------------------
-    @property
-    def P(self) -> np.ndarray:
-        return self.kf.P
-
-    def reset(self, q, b, P) -> None:
-        self.q = normalize_s(tuple(float(v) for v in q))
-        self.b = np.array(b, dtype=np.float64)
-        self.kf.P = np.array(P, dtype=np.float64)
-        self.kf.x = np.zeros(6)
-
-    def get_state(self):
-        return (self.q, self.b.copy(), self.kf.P.copy())
-
-    def set_state(self, s) -> None:
-        self.q, b, P = s
-        self.b = b.copy()
-        self.kf.P = P.copy()
-        self.kf.x = np.zeros(6)
 
     # -- propagation ------------------------------------------------------------------------
     def predict(self, omega, dt: float) -> None:
@@ -101,7 +80,7 @@ class ErrorStateEKF:
         """Fuse ``model``; returns ``(nis, y, S)``. The state is updated and the error injected;
         call :meth:`restore` to undo (a rejected measurement)."""
         kf = self.kf
-        self._saved = (self.q, self.b, kf.P)
+        self._save()
         h, H3 = model.predict_and_jacobian(self.q)
         H = self._H[model.dim]  # the bias columns stay zero
         H[:, :3] = H3
@@ -110,17 +89,3 @@ class ErrorStateEKF:
         nis = float(y @ kf.SI @ y)
         self._inject()
         return nis, y, kf.S
-
-    def restore(self) -> None:
-        """Undo the last :meth:`update`."""
-        self.q, self.b, P = self._saved
-        self.kf.P = P
-        self.kf.x = np.zeros(6)
-
-    def _inject(self) -> None:
-        kf = self.kf
-        x = kf.x
-        a = x.tolist()
-        self.q = normalize_s(mul_s(self.q, exp_s(a[0], a[1], a[2])))
-        self.b = self.b + x[3:]
-        kf.x = np.zeros(6)

@@ -34,6 +34,7 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from scipy.linalg import cholesky
 
+from polnav.filter.backend import NominalState
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import exp_s, log_s, mul_s, normalize_s
 
@@ -140,12 +141,13 @@ class _Ukf(UnscentedKalmanFilter):
         return (dx.T * self.Wc) @ dz
 
 
-class UsqueUKF:
+class UsqueUKF(NominalState):
     """The UKF backend of :class:`polnav.filter.AttitudeFilter` (use that class)."""
 
     kind = "ukf"
 
     def __init__(self, noise: ImuNoise, alpha: float = 0.5, beta: float = 2.0, kappa: float = 0.0) -> None:
+        super().__init__()
         self.noise = noise
         self.points = MerweScaledSigmaPoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=robust_sqrt)
         self.kf = _Ukf(
@@ -160,32 +162,10 @@ class UsqueUKF:
             state_add=state_add,
             sqrt_fn=robust_sqrt,
         )
-        self.q = (1.0, 0.0, 0.0, 0.0)
-        self.b = np.zeros(3)
         self._Q = np.zeros((6, 6))
         self._zero = np.zeros(6)
         self._w = (0.0, 0.0, 0.0)
         self._dq_conj = (1.0, 0.0, 0.0, 0.0)
-        self._saved = None
-
-    @property
-    def P(self) -> np.ndarray:
-        return self.kf.P
-
-    def reset(self, q, b, P) -> None:
-        self.q = normalize_s(tuple(float(v) for v in q))
-        self.b = np.array(b, dtype=np.float64)
-        self.kf.P = np.array(P, dtype=np.float64)
-        self.kf.x = np.zeros(6)
-
-    def get_state(self):
-        return (self.q, self.b.copy(), self.kf.P.copy())
-
-    def set_state(self, s) -> None:
-        self.q, b, P = s
-        self.b = b.copy()
-        self.kf.P = P.copy()
-        self.kf.x = np.zeros(6)
 
     # -- propagation ------------------------------------------------------------------------
     def _fx(self, s, dt):
@@ -214,7 +194,7 @@ class UsqueUKF:
     def update(self, model):
         """Fuse ``model``; returns ``(nis, y, S)`` with the error injected (see :meth:`restore`)."""
         kf = self.kf
-        self._saved = (self.q, self.b, kf.P)
+        self._save()
         q = self.q
         kf.sigmas_f = self.points.sigma_points(self._zero, kf.P)
         kf.residual_z = model.residual
@@ -240,15 +220,3 @@ class UsqueUKF:
         kf.P = 0.5 * (kf.P + kf.P.T)
         self._inject()
         return nis, y, kf.S
-
-    def restore(self) -> None:
-        self.q, self.b, P = self._saved
-        self.kf.P = P
-        self.kf.x = np.zeros(6)
-
-    def _inject(self) -> None:
-        x = self.kf.x
-        if x[0] != 0.0 or x[1] != 0.0 or x[2] != 0.0:
-            self.q = normalize_s(mul_s(self.q, exp_s(float(x[0]), float(x[1]), float(x[2]))))
-        self.b = self.b + x[3:]
-        self.kf.x = np.zeros(6)

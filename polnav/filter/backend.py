@@ -1,0 +1,63 @@
+"""What the two filter backends share: the nominal state around which filterpy holds the error.
+
+The nominal attitude ``q`` (scalar-first tuple, body FRD to NED) and gyro bias ``b`` (rad/s);
+filterpy's ``kf.x`` is the error ``[dtheta, dbias]`` (zero between steps) and ``kf.P`` its 6x6
+covariance, with the right (body-frame) error ``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from polnav.filter.quaternion import exp_s, mul_s, normalize_s
+
+__all__ = ["NominalState"]
+
+
+class NominalState:
+    """Nominal ``q``, ``b`` and filterpy's ``kf`` (set by the subclass): state snapshots for
+    delayed fusion, undo of a gated update, and the error injection after an update."""
+
+    kf: object
+
+    def __init__(self) -> None:
+        self.q = (1.0, 0.0, 0.0, 0.0)
+        self.b = np.zeros(3)
+        self._saved = None
+
+    @property
+    def P(self) -> np.ndarray:
+        return self.kf.P
+
+    def reset(self, q, b, P) -> None:
+        self.q = normalize_s(tuple(float(v) for v in q))
+        self.b = np.array(b, dtype=np.float64)
+        self.kf.P = np.array(P, dtype=np.float64)
+        self.kf.x = np.zeros(6)
+
+    def get_state(self):
+        return (self.q, self.b.copy(), self.kf.P.copy())
+
+    def set_state(self, s) -> None:
+        self.q, b, P = s
+        self.b = b.copy()
+        self.kf.P = P.copy()
+        self.kf.x = np.zeros(6)
+
+    def _save(self) -> None:
+        """Remember the state before an update (:meth:`restore` undoes it)."""
+        self._saved = (self.q, self.b, self.kf.P)
+
+    def restore(self) -> None:
+        """Undo the last update."""
+        self.q, self.b, P = self._saved
+        self.kf.P = P
+        self.kf.x = np.zeros(6)
+
+    def _inject(self) -> None:
+        """Move the error ``kf.x`` into the nominal state and reset it to zero."""
+        x = self.kf.x
+        if x[0] != 0.0 or x[1] != 0.0 or x[2] != 0.0:
+            self.q = normalize_s(mul_s(self.q, exp_s(float(x[0]), float(x[1]), float(x[2]))))
+        self.b = self.b + x[3:]
+        self.kf.x = np.zeros(6)
