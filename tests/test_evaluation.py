@@ -210,3 +210,12 @@ def test_flight_bench_and_speed_run():
     speed = bench_filter_speed(kinds=("ekf", "ukf"), n=50, repeat=1)
     for r in speed:
         assert r["predict_us"] > 0 and r["update_sun_us"] >= 0 and 0 < r["cpu_share"] < 10
+
+
+def test_flight_bench_with_airspeed_runs():
+    """evaluate_flights(airspeed=True) passes the flight's airspeed to the filter."""
+    from polnav.evaluation import evaluate_flights
+
+    rows = evaluate_flights(1, kinds=("ekf",), duration_s=8.0, imu_rate_hz=100.0, workers=1,
+                            cases=(("clear", 0.0, 0.0),), airspeed=True)
+    assert len(rows) == 1 and rows[0]["n_flights"] == 1 and np.isfinite(rows[0]["heading_rmse_deg"])

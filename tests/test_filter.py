@@ -502,3 +502,88 @@ def test_inertial_gravity_with_delayed_observations_replays_exactly(kind):
     f0, f1 = feed(0.0), feed(0.05)
     assert f1.health["delayed"] > 50 and f1.health["gravity_accepted"] == f0.health["gravity_accepted"]
     assert np.all(np.abs(att_err(f1.q_nb, f0.q_nb)) < 1e-6 * np.sqrt(np.diag(f0.P)[:3]))
+
+
+def _coordinated_turn(bank_deg=30.0, V=15.0, T=20.0, rate=100.0, seed=0, arw=0.0):
+    """A level coordinated turn at bank ``phi`` and airspeed ``V`` (along body x): yaw rate
+    ``psi' = g tan(phi) / V``, body rate ``psi' [0, sin phi, cos phi]`` (constant), specific force
+    ``omega x (V e_x) - R.T g = [0, 0, -g / cos(phi)]``: no lateral component, "level"."""
+    phi = bank_deg * DEG
+    psi_dot = G * math.tan(phi) / V
+    w = psi_dot * np.array([0.0, math.sin(phi), math.cos(phi)])
+    tr = Truth(w=w, q0=Q.from_euler_zyx(phi, 0.0, 0.7), T=T, rate=rate, seed=seed, arw=arw)
+    f = tr.R(tr.t).inv().apply([0.0, 0.0, -G]) + V * np.cross(w, [1.0, 0.0, 0.0])
+    return tr, f
+
+
+def test_airspeed_compensation_removes_the_coordinated_turn_tilt_of_block_gravity():
+    """Block gravity in a steady 30 deg coordinated turn: without the airspeed the specific force
+    says "level" and the estimate is pulled toward it; with the airspeed, its centripetal term
+    ``omega x (V e_x)`` is removed and the tilt converges to the truth from a 3 deg error (ideal
+    gyro, accelerometer noise 0.05 m/s^2: the tolerance is 4 sigma of the filter's own tilt
+    covariance plus 0.05 deg)."""
+    V = 15.0
+    tr, f = _coordinated_turn(30.0, V, T=20.0)
+    assert np.allclose(f[:, :2], 0.0, atol=1e-9)  # no lateral specific force
+    acc = f + 0.05 * tr.rng.normal(size=f.shape)
+    q0 = Q.multiply(tr.q(0.0), Q.from_rotvec([3 * DEG, -2 * DEG, 0.0]))
+    kw = {"q_nb0": q0, "gravity_mode": "block", "gyro_bias_walk": 1e-7}
+    h0 = run_filter(tr.t, tr.gyro, acc, (), **kw)
+    h1 = run_filter(tr.t, tr.gyro, acc, (), airspeed_m_s=V, **kw)
+    hv = run_filter(tr.t, tr.gyro, acc, (), airspeed_m_s=np.full(tr.t.size, V), **kw)
+    late = h0.t > 15.0
+    e0 = _tilt_err(h0.q_nb[late], tr.q(h0.t[late]))
+    e1 = _tilt_err(h1.q_nb[late], tr.q(h1.t[late]))
+    assert np.allclose(hv.q_nb, h1.q_nb)  # a scalar and a constant array are the same
+    assert h1.health["gravity_accepted"] > 500 and h1.health["gravity_skipped"] == 0
+    # the tilt covariance: P's attitude block across the body down direction (yaw is unobserved)
+    from polnav.filter.models import tangent_basis
+
+    Tb = tangent_basis(Q.rotate_inverse(h1.q_nb[-1], [0.0, 0.0, 1.0]))
+    sig = math.sqrt(float(np.max(np.linalg.eigvalsh(Tb.T @ h1.P[-1][:3, :3] @ Tb))))
+    assert sig < 0.5 * DEG
+    assert e0.min() > 5 * DEG, e0.min() / DEG  # biased toward level (the truth is 30 deg bank)
+    assert e1.max() < 4 * sig + 0.05 * DEG, (e1.max() / DEG, sig / DEG)
+
+
+@pytest.mark.parametrize("mode", ["block", "inertial"])
+@pytest.mark.parametrize("corrected", [False, True])
+def test_airspeed_compensated_gravity_replays_delayed_observations_exactly(mode, corrected):
+    """With an airspeed, late sun vectors (replayed) give the zero-latency result: the
+    compensation of every replayed sample is rebuilt from the rate and bias of its own time."""
+    tr, f = _coordinated_turn(25.0, 15.0, T=5.0, rate=200.0, seed=4, arw=0.01 * DEG)
+    tr.gyro = tr.gyro + np.array([0.0, 0.2 * DEG, -0.1 * DEG])
+    acc = f + 0.3 * tr.rng.normal(size=f.shape)
+    late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
+    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
+    speed = 15.0 + 0.5 * np.sin(tr.t)
+    kw = {"q_nb0": tr.q(0.0), "gravity_mode": mode, "airspeed_m_s": speed,
+          "gravity_airspeed_bias_corrected": corrected}
+    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
+    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
+    n = len(late)
+    assert h1.health["delayed"] == n and h1.health["sun_accepted"] == n
+    assert h0.health["gravity_accepted"] == h1.health["gravity_accepted"] >= 10
+    sig = np.sqrt(np.diag(h1.P[-1])[:3])
+    assert np.all(np.abs(att_err(h1.q_nb[-1], h0.q_nb[-1])) < 1e-6 * sig)
+    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
+    assert np.abs(h1.q_nb - h0.q_nb).max() > 1e-6
+
+
+def test_bad_airspeed_is_rejected():
+    f = AttitudeFilter("ekf", gravity_mode="block")
+    f.initialize([1.0, 0.0, 0.0, 0.0], t=0.0)
+    f.predict([0.0, 0.0, 0.1], 0.01)
+    for bad in (-1.0, math.nan, math.inf, "fast", [15.0, 15.0]):
+        with pytest.raises(PolnavError):
+            f.update_gravity([0.0, 0.0, -G], airspeed_m_s=bad)
+    assert f.update_gravity([0.0, 0.0, -G], airspeed_m_s=0.0)
+    for bad in (-2.0, math.nan, "x"):
+        with pytest.raises(PolnavError):
+            AttitudeFilter("ekf", gravity_airspeed_sigma_m_s=bad)
+    t = np.arange(0.0, 1.0, 0.01)
+    gyro, acc = np.zeros((t.size, 3)), np.tile([0.0, 0.0, -G], (t.size, 1))
+    for bad in (-1.0, np.full(t.size - 1, 15.0), np.r_[np.full(t.size - 1, 15.0), np.nan],
+                np.r_[np.full(t.size - 1, 15.0), -0.1], "x"):
+        with pytest.raises(PolnavError):
+            run_filter(t, gyro, acc, (), q_nb0=[1.0, 0.0, 0.0, 0.0], airspeed_m_s=bad)

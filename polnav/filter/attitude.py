@@ -86,6 +86,32 @@ Behaviour (all counted in :attr:`AttitudeFilter.health`):
   slower than ``tau`` (a long turn's onset, a speed-up) is not averaged out at all. The event
   snapshot holds the average too, so late observations replay it exactly; a late accelerometer
   sample is inserted at its own time likewise.
+- **Centripetal compensation** (``update_gravity(..., airspeed_m_s=V)``, ``run_filter(...,
+  airspeed_m_s=)``; fixed-wing autopilots do this with the airspeed or GNSS speed, e.g.
+  ArduPilot's DCM): flying at ``V`` along body x, the non-gravitational specific force is
+  ``c = omega x (V e_x) = V [0, w_z, -w_y]`` (body); it is subtracted from the sample
+  (block mode: from the block mean; inertial mode: from every sample before it is averaged),
+  and the coordinated-turn term of the noise is replaced by what an airspeed error
+  ``dV = gravity_airspeed_sigma_m_s`` (2 m/s: gusts, angle of attack, pitot error) and the rate
+  error across x leave: ``turn^2 = atan(dV |omega| / g)^2 + (V / g)^2 sigma_w^2`` (block mode;
+  inertial: ``atan(dV_avg |wbar| / g) / sqrt(1 + (|wbar| tau)^2)`` and the averaged ``V``).
+  ``omega`` is the measured rate of the sample's own time (default; ``sigma_w^2`` = the largest
+  bias variance across x plus the bias estimate's ``b_y^2 + b_z^2``) or, with
+  ``gravity_airspeed_bias_corrected=True``, ``omega_meas - b_hat`` (``sigma_w^2`` = the bias
+  variance). The corrected form is not the default: the measurement then depends on the bias
+  state, which the measurement models have no Jacobian for (their bias columns are zero), so
+  ``b_hat``'s error is fed back as an unmodelled, state-correlated tilt; in the simulated-flight
+  Monte Carlo it did worse than the measured rate (whose own error, the true bias across x
+  times ``V / g``, is a constant tilt of up to 0.76 deg for a 0.5 deg/s bias at 15 m/s). Measured
+  (16 simulated 15 s flights, EKF): the compensation pays in the block mode (a perfect IMU's
+  heading RMSE 0.49 -> 0.16 deg, the ICM-42688-P flight's 0.92 -> 0.69 deg), not in the inertial
+  mode (about equal, worse with a 3 mg offset), whose average is fused weakly in turns either
+  way. The proper form is the corrected rate with the bias Jacobian of the compensation,
+  ``d(a - c)/d(db) = [V e_x]x``, in ``H`` (the gravity direction then observes the bias, and
+  its error is no longer fed back unmodelled): not done (the backends' measurement models are
+  attitude-only). The events store the raw sample and ``V``
+  (``("gacc", a, V, base)`` in block mode, ``("acc", a, V)`` inertial) and a replay rebuilds
+  the compensation and its noise from the replayed state, so delayed fusion stays exact.
 - **Initialization**: from a given ``q_nb``, or (``initialize()`` / by default) by TRIAD from the
   first gravity direction (primary; or a roll/pitch observation) and the first sun vector
   (secondary; or a heading or magnetometer observation). Gyro samples before that keep the latest
@@ -207,6 +233,8 @@ class AttitudeFilter:
       (``None``: ``tau/3``), ``gravity_avg_sigma_rad`` (0.005, the floor), ``gravity_acc_corr_s``
       (0.5, the correlation time of the linear acceleration). ``health["gravity_samples"]``
       counts the samples averaged, ``gravity_accepted`` / ``_rejected`` the fusions.
+    - ``gravity_airspeed_sigma_m_s`` (2), ``gravity_airspeed_bias_corrected`` (False): the
+      centripetal compensation with an airspeed (module docstring, :meth:`update_gravity`).
     - ``ukf_alpha``, ``ukf_beta``, ``ukf_kappa`` (0.5, 2, 0): Merwe's sigma-point parameters.
     - ``history_every`` (0): record the state every n-th propagation step in :attr:`history`
       (0: no state rows; innovations are recorded whenever ``history_every > 0``).
@@ -234,6 +262,8 @@ class AttitudeFilter:
         gravity_fuse_every_s: float | None = None,
         gravity_avg_sigma_rad: float = 0.005,
         gravity_acc_corr_s: float = 0.5,
+        gravity_airspeed_sigma_m_s: float = 2.0,
+        gravity_airspeed_bias_corrected: bool = False,
         g: float = G0,
         ukf_alpha: float = 0.5,
         ukf_beta: float = 2.0,
@@ -275,6 +305,14 @@ class AttitudeFilter:
         ):
             if not (math.isfinite(float(v)) and float(v) > 0):
                 raise PolnavError(f"{name} must be a finite number > 0, got {v!r}")
+        va = gravity_airspeed_sigma_m_s
+        if isinstance(va, bool) or not isinstance(va, (int, float, np.integer, np.floating)) or not (
+                math.isfinite(float(va)) and float(va) >= 0):
+            raise PolnavError(f"gravity_airspeed_sigma_m_s must be a finite number >= 0, got {va!r}")
+        #: the airspeed error (m/s) of the centripetal compensation (``update_gravity(airspeed_m_s=)``)
+        self.gravity_airspeed_sigma = float(va)
+        #: compensate with the bias-corrected rate (True) or the measured one (False, default)
+        self.gravity_airspeed_bias_corrected = bool(gravity_airspeed_bias_corrected)
         if not 0 <= max_delay_s < 10:
             raise PolnavError(f"max_delay_s must be in [0, 10) s, got {max_delay_s}")
         self.init_attitude_sigma = float(init_attitude_sigma_deg) * DEG
@@ -312,6 +350,8 @@ class AttitudeFilter:
         self._gav_inflation = (1.0 + rho) / (1.0 - rho)
         self._gav_corr = self.gravity_acc_corr / (self.gravity_acc_corr + self.gravity_tau)
         self.g = float(g)
+        #: the airspeed the turn term of the uncompensated gravity update implies (m/s)
+        self._v_implied = self.gravity_sigma * self.g / self.gravity_rate_tol
         self.history_every = int(history_every)
         self.history = FilterHistory()
         self._health: dict = {}
@@ -329,7 +369,8 @@ class AttitudeFilter:
         self._consecutive = dict.fromkeys(_REALIGN_KINDS, 0)
         self._pending: dict = {}  # kind -> (t, model) for the initialization from observations
         self._last_down: tuple[float, np.ndarray] | None = None  # (t, body down) from gravity
-        # inertial gravity mode: (W, abar (body, gyro-turned), s2, t_last_sample, t_next_fusion)
+        # inertial gravity mode: (W, abar (body, gyro-turned), s2, t_last_sample, t_next_fusion,
+        # wbar, fast average, v2, ve (turn-term speed), vc (compensation airspeed))
         self._gav: tuple | None = None
         h = self._health
         h.clear()
@@ -496,7 +537,7 @@ class AttitudeFilter:
             wb = rotate_inverse_s(dq, gav[5])
             wb = tuple(c * u + (1.0 - c) * (float(w[i]) - b[i]) for i, u in enumerate(wb))
             self._gav = (gav[0], rotate_inverse_s(dq, gav[1]), gav[2], gav[3], gav[4], wb,
-                         rotate_inverse_s(dq, gav[6]), gav[7])
+                         rotate_inverse_s(dq, gav[6]), gav[7], gav[8], gav[9])
         self._be.predict(w, t - self._t)
         self._t = t
         self._last_gyro = w
@@ -538,18 +579,60 @@ class AttitudeFilter:
         """Fuse roll and pitch (ZYX, radians; e.g. from the horizon) with their 2x2 covariance."""
         return self._fuse("roll_pitch", roll_pitch_model(roll_rad, pitch_rad, cov), t)
 
-    def update_gravity(self, acc_m_s2, t: float | None = None, sigma_rad: float | None = None) -> bool:
+    def update_gravity(self, acc_m_s2, t: float | None = None, sigma_rad: float | None = None,
+                       airspeed_m_s: float | None = None) -> bool:
         """Fuse the accelerometer's gravity direction (body specific force, m/s^2) with the
         adaptive noise of the module docstring (``sigma_rad``: its base, default
-        ``gravity_sigma_rad``). Samples far from 1 g are skipped (counted, returns False)."""
+        ``gravity_sigma_rad``). Samples far from 1 g are skipped (counted, returns False).
+
+        ``airspeed_m_s``: the speed ``V`` (m/s, >= 0) along the body x axis (a fixed-wing's pitot
+        airspeed or GNSS ground speed), for the centripetal compensation (module docstring): the
+        non-gravitational specific force a flight at ``V`` along body x has at the body rate
+        ``omega``, ``c = omega x (V e_x) = V [0, w_z, -w_y]`` (``omega``: the measured rate at
+        the sample's time ``t``, or ``omega_meas - b_hat`` with
+        ``gravity_airspeed_bias_corrected``), is subtracted from the sample, and the
+        coordinated-turn term of the noise is replaced by what an airspeed error
+        ``dV = gravity_airspeed_sigma_m_s`` and the rate error leave of it: with
+        ``w = |omega|``, ``turn^2 = atan(dV w / g)^2 + (V / g)^2 sigma_w^2`` (``sigma_w^2``: the
+        largest eigenvalue of the bias covariance across x, ``P_bb[1:, 1:]``, plus
+        ``b_y^2 + b_z^2`` of the estimate when it is not removed); block mode::
+
+            sigma^2 = base^2 (1 + (dev / gravity_acc_tol)^2) + turn^2
+
+        with ``dev`` that of the compensated sample (inertial mode: the compensated samples are
+        averaged, the average's turn term uses the averaged ``dV`` and ``V``, see the module
+        docstring). The compensation uses the rate and bias of the sample's own time, and a late
+        observation replays it from the raw sample, so delayed fusion stays exact."""
         a = _vec3(acc_m_s2, "acc_m_s2")
+        V = None
+        if airspeed_m_s is not None:
+            try:
+                V = float(airspeed_m_s)
+            except (TypeError, ValueError):
+                raise PolnavError(f"airspeed_m_s must be a number of m/s, got {airspeed_m_s!r}") from None
+            if not (math.isfinite(V) and V >= 0):
+                raise PolnavError(f"airspeed_m_s must be a finite number >= 0, got {airspeed_m_s!r}")
         if self.gravity_mode == "inertial" and self.initialized and self._t is not None:
             if sigma_rad is not None:
                 raise PolnavError("update_gravity: sigma_rad is not used with gravity_mode='inertial'")
             if float(a @ a) == 0:
                 self._health["gravity_skipped"] += 1
                 return False
-            return self._at_time("gravity", t, lambda: self._acc_step(a))
+            return self._at_time("gravity", t, lambda: self._acc_step(a, V))
+        base = self.gravity_sigma if sigma_rad is None else float(sigma_rad)
+        if not (math.isfinite(base) and base > 0):
+            raise PolnavError(f"gravity sigma_rad must be a finite number > 0, got {sigma_rad!r}")
+        if V is not None:
+            if self.initialized:
+                return self._at_time("gravity", t, lambda: self._gravity_block_step(a, V, base))
+            m = self._gravity_block_model(a, V, base)
+            if m is None:
+                self._health["gravity_skipped"] += 1
+                return False
+            tt = self._t if t is None else _time(t)
+            if tt is not None:
+                self._last_down = (tt, m.m)
+            return self._fuse("gravity", m, t)
         n = float(np.linalg.norm(a))
         dev = abs(n - self.g) / self.g
         if n == 0 or dev > self.gravity_max_dev:
@@ -559,15 +642,56 @@ class AttitudeFilter:
         # when a late observation is fused)
         w = self._last_gyro
         rate = math.sqrt(float(w[0]) ** 2 + float(w[1]) ** 2 + float(w[2]) ** 2)
-        base = self.gravity_sigma if sigma_rad is None else float(sigma_rad)
-        if not (math.isfinite(base) and base > 0):
-            raise PolnavError(f"gravity sigma_rad must be a finite number > 0, got {sigma_rad!r}")
         s = base * math.sqrt(1.0 + (dev / self.gravity_acc_tol) ** 2 + (rate / self.gravity_rate_tol) ** 2)
         m = gravity_model(a, s)
         tt = self._t if t is None else _time(t)
         if tt is not None:
             self._last_down = (tt, m.m)
         return self._fuse("gravity", m, t)
+
+    def _centripetal(self, V: float) -> tuple[tuple[float, float, float], float, float]:
+        """The predicted centripetal specific force ``omega x (V e_x) = V [0, w_z, -w_y]`` (body,
+        at the current state's time: its latest gyro sample and bias), with ``omega`` the
+        measured rate (default) or, with ``gravity_airspeed_bias_corrected``, ``omega_meas -
+        b_hat``; the rate's norm; and the variance (rad^2/s^2) of the rate error across x that
+        the compensation keeps: the largest eigenvalue of ``P_bb[1:, 1:]``, plus ``b_y^2 + b_z^2``
+        of the estimate when the bias is not removed."""
+        w, b = self._last_gyro, self._be.b
+        Pb = self._be.P[4:6, 4:6]
+        p, q, r = float(Pb[0, 0]), float(Pb[1, 1]), float(Pb[0, 1])
+        sb2 = 0.5 * (p + q) + math.sqrt(0.25 * (p - q) ** 2 + r * r)
+        if self.gravity_airspeed_bias_corrected:
+            wx, wy, wz = float(w[0]) - b[0], float(w[1]) - b[1], float(w[2]) - b[2]
+        else:
+            wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
+            sb2 += float(b[1]) ** 2 + float(b[2]) ** 2
+        return (0.0, V * wz, -V * wy), math.sqrt(wx * wx + wy * wy + wz * wz), sb2
+
+    def _gravity_block_model(self, a: np.ndarray, V: float, base: float):
+        """Block mode with an airspeed: the compensated sample's gravity model (``None``: skip)."""
+        c, wn, sb2 = self._centripetal(V)
+        ac = np.array((float(a[0]) - c[0], float(a[1]) - c[1], float(a[2]) - c[2]))
+        n = float(np.linalg.norm(ac))
+        dev = abs(n - self.g) / self.g
+        if n == 0 or dev > self.gravity_max_dev:
+            return None
+        turn = math.atan(self.gravity_airspeed_sigma * wn / self.g)
+        var = base * base * (1.0 + (dev / self.gravity_acc_tol) ** 2) + turn * turn + (V / self.g) ** 2 * sb2
+        return gravity_model(ac, math.sqrt(var))
+
+    def _gravity_block_step(self, a: np.ndarray, V: float, base: float) -> bool:
+        """Block mode with an airspeed, at the current state: compensate, fuse, and record a
+        ``("gacc", a, V, base)`` event, which a replay rebuilds with the replayed rate and bias."""
+        m = self._gravity_block_model(a, V, base)
+        accepted = False
+        if m is None:
+            if not self._replaying:
+                self._health["gravity_skipped"] += 1
+        else:
+            self._last_down = (self._t, m.m)
+            accepted = self._fuse_now("gravity", m, record=False)
+        self._push_event(self._t, ("gacc", a, V, base))
+        return accepted
 
     def update(self, obs: Observation) -> bool:
         """Fuse an :class:`~polnav.filter.observation.Observation` at its own time ``obs.t``."""
@@ -643,27 +767,39 @@ class AttitudeFilter:
                     if te > self._t + 1e-12:
                         self._propagate(ev[1], te)
                 elif ev[0] == "acc":
-                    self._acc_step(ev[1])
+                    self._acc_step(ev[1], ev[2])
+                elif ev[0] == "gacc":
+                    self._gravity_block_step(ev[1], ev[2], ev[3])
                 else:
                     self._fuse_now(ev[1], ev[2], replay=True)
         finally:
             self._replaying = False
         return accepted
 
-    def _acc_step(self, a: np.ndarray) -> bool:
-        """Inertial gravity mode: add the sample ``a`` (body, now) to the average and fuse the
-        average when due (module docstring); records an ``("acc", a)`` event (its replay
+    def _acc_step(self, a: np.ndarray, V: float | None = None) -> bool:
+        """Inertial gravity mode: add the sample ``a`` (body, now; with an airspeed ``V``,
+        minus the centripetal ``(omega_meas - b_hat) x (V e_x)`` of now) to the average and fuse
+        the average when due (module docstring); records an ``("acc", a, V)`` event (its replay
         repeats both). Returns whether a fusion happened and was accepted."""
         t = self._t
         gav = self._gav
         tau = self.gravity_tau
         ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+        if V is None:
+            # the turn term's speed: the implied one, no compensation
+            ve_k, vc_k = self._v_implied, 0.0
+        else:
+            cen, _, _ = self._centripetal(V)
+            ay, az = ay - cen[1], az - cen[2]
+            # the turn term's speed: the airspeed error; the bias term's: the airspeed
+            ve_k, vc_k = self.gravity_airspeed_sigma, V
         if gav is None:
             W, (mx, my, mz), s2, t_next = 1.0, (ax, ay, az), 0.0, t + self.gravity_fuse_every
             wb = tuple(float(self._last_gyro[i]) - self._be.b[i] for i in range(3))
             fast, v2 = (ax, ay, az), 0.0
+            ve, vc = ve_k, vc_k
         else:
-            W0, (mx, my, mz), s2, t_last, t_next, wb, fast, v2 = gav
+            W0, (mx, my, mz), s2, t_last, t_next, wb, fast, v2, ve, vc = gav
             ds = max(t - t_last, 0.0)
             c = math.exp(-ds / tau)
             W = c * W0 + (1.0 - c)
@@ -677,6 +813,7 @@ class AttitudeFilter:
             mx, my, mz = mx + k * dx, my + k * dy, mz + k * dz
             dx, dy, dz = fast[0] - mx, fast[1] - my, fast[2] - mz
             s2 = c * s2 + (1.0 - c) * (dx * dx + dy * dy + dz * dz)
+            ve, vc = ve + k * (ve_k - ve), vc + k * (vc_k - vc)
         h = self._health
         if not self._replaying:
             h["gravity_samples"] += 1
@@ -694,17 +831,27 @@ class AttitudeFilter:
                 Tb = tangent_basis((mx / n, my / n, mz / n))
                 sb2 = float(np.linalg.eigvalsh(Tb.T @ self._be.P[3:, 3:] @ Tb)[-1])
                 # a sustained turn at the average rate wbar: the coordinated-turn tilt
-                # atan(V wbar / g) (V = gravity_sigma g / gravity_rate_tol, the block mode's),
-                # reduced by the turning of the centripetal force over the average
+                # atan(ve wbar / g) (ve: the average over the samples of V = gravity_sigma g /
+                # gravity_rate_tol, the block mode's, for an uncompensated sample and of the
+                # airspeed error for a compensated one), reduced by the turning of the
+                # centripetal force over the average; plus the compensation's bias error
+                # (vc: the average airspeed, 0 for uncompensated samples) across x
                 wn = math.sqrt(wb[0] ** 2 + wb[1] ** 2 + wb[2] ** 2)
-                turn = math.atan(self.gravity_sigma * wn / self.gravity_rate_tol) / math.sqrt(1.0 + (wn * tau) ** 2)
+                if ve == self._v_implied:  # no compensated sample (the same figure as ever)
+                    turn = math.atan(self.gravity_sigma * wn / self.gravity_rate_tol)
+                else:
+                    turn = math.atan(ve * wn / g)
+                turn /= math.sqrt(1.0 + (wn * tau) ** 2)
                 var = (self.gravity_avg_sigma**2 + (s2 * self._gav_corr + v2) / (g * g) + dev * dev
                        + tau * tau * sb2 + turn * turn) * self._gav_inflation
+                if vc > 0:
+                    _, _, sbc2 = self._centripetal(0.0)
+                    var += (vc / g) ** 2 * sbc2 * self._gav_inflation
                 m = gravity_model(np.array((mx, my, mz)), math.sqrt(var))
                 self._last_down = (t, m.m)
                 accepted = self._fuse_now("gravity", m, record=False)
-        self._gav = (W, (mx, my, mz), s2, t, t_next, wb, fast, v2)
-        self._push_event(t, ("acc", a))
+        self._gav = (W, (mx, my, mz), s2, t, t_next, wb, fast, v2, ve, vc)
+        self._push_event(t, ("acc", a, V))
         return accepted
 
     def _fuse_now(self, kind: str, model, replay: bool = False, record: bool = True) -> bool:
@@ -786,6 +933,7 @@ def run_filter(
     q_nb0=None,
     record_every: int = 1,
     gravity_rate_hz: float = 50.0,
+    airspeed_m_s=None,
     **filter_kwargs,
 ) -> FilterHistory:
     """Run an :class:`AttitudeFilter` over logged or simulated data.
@@ -796,7 +944,10 @@ def run_filter(
     for about ``gravity_rate_hz`` (the average keeps airframe vibration from aliasing into the
     gravity direction); ``observations``: :class:`Observation` s, each fused when the IMU time
     reaches its ``t_arrival`` (at its own ``t``, so latency is simulated). ``q_nb0``: the initial
-    attitude, or ``None`` to initialize from the first gravity and sun observations. Returns the
+    attitude, or ``None`` to initialize from the first gravity and sun observations.
+    ``airspeed_m_s``: ``None``, a scalar or an (N,) array (m/s, >= 0, along body x) per IMU
+    sample: each gravity update gets the mean of it over its block, for the centripetal
+    compensation of :meth:`AttitudeFilter.update_gravity`. Returns the
     :class:`FilterHistory` (a state row every ``record_every`` IMU samples, every innovation, and
     the final ``health``)."""
     t_imu = np.asarray(t_imu, dtype=np.float64)
@@ -818,6 +969,23 @@ def run_filter(
             rate = 1.0 / float(np.median(np.diff(t_imu)))
             k_acc = max(1, round(rate / float(gravity_rate_hz)))
         acc = _rotated_block_mean(t_imu, gyro, acc, k_acc)
+    speed = None
+    if airspeed_m_s is not None:
+        try:
+            speed = np.asarray(airspeed_m_s, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise PolnavError(f"airspeed_m_s must be a number or an ({n},) array of m/s") from None
+        if speed.ndim == 0:
+            speed = np.full(n, float(speed))
+        if speed.shape != (n,):
+            raise PolnavError(f"airspeed_m_s must be a scalar or have shape ({n},), got {speed.shape}")
+        if not (np.all(np.isfinite(speed)) and np.all(speed >= 0)):
+            raise PolnavError("airspeed_m_s must be finite and >= 0")
+        if acc is not None:
+            c = np.concatenate([[0.0], np.cumsum(speed)])
+            hi = np.arange(1, n + 1)
+            lo = np.maximum(hi - k_acc, 0)
+            speed = (c[hi] - c[lo]) / (hi - lo)
     obs = sorted(observations, key=lambda o: o.t_arrival)
     for o in obs:
         if not isinstance(o, Observation):
@@ -833,7 +1001,7 @@ def run_filter(
         ti = float(t_imu[i])
         f.predict(gyro[i], ti)
         if acc is not None and (i + 1) % k_acc == 0:
-            f.update_gravity(acc[i], ti)
+            f.update_gravity(acc[i], ti, airspeed_m_s=None if speed is None else float(speed[i]))
         while j < n_obs and obs[j].t_arrival <= ti:
             f.update(obs[j])
             j += 1
