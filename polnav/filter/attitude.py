@@ -165,21 +165,36 @@ DEG = math.pi / 180.0
 #: acceleration of the inertial gravity mode (faster sample-to-sample noise is treated as white)
 _GAV_FAST_S = 0.1
 _REALIGN_KINDS = ("sun", "heading", "mag")
+#: the health keys of each observation kind: (test ratio, accepted, rejected)
+_KEYS = {k: (f"{k}_test_ratio", f"{k}_accepted", f"{k}_rejected") for k in ("sun", "heading", "roll_pitch", "gravity", "mag")}
 
 
 def _vec3(v, name: str) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PolnavError(f"{name} must be a 3-vector of numbers, got {v!r}") from None
+    if type(v) is np.ndarray and v.dtype == np.float64:
+        a = v
+    else:
+        try:
+            a = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise PolnavError(f"{name} must be a 3-vector of numbers, got {v!r}") from None
     if a.shape != (3,):
         raise PolnavError(f"{name} must be a 3-vector, got shape {a.shape}")
-    if not (math.isfinite(a[0]) and math.isfinite(a[1]) and math.isfinite(a[2])):
+    x, y, z = a.tolist()
+    # x - x is 0.0 for a finite x and NaN for an infinite or NaN one
+    if (x - x) + (y - y) + (z - z) != 0.0:
         raise PolnavError(f"{name} must be finite, got {a.tolist()}")
     return a
 
 
 def _time(t, name: str = "t") -> float:
+    if type(t) is float:
+        if t - t != 0.0:
+            raise PolnavError(f"{name} must be finite, got {t}")
+        return t
+    return _time_slow(t, name)
+
+
+def _time_slow(t, name: str) -> float:
     try:
         t = float(t)
     except (TypeError, ValueError):
@@ -530,12 +545,15 @@ class AttitudeFilter:
         if gav is not None:
             # abar <- dR.T abar with dR the step's body rotation (the backend's own increment)
             dt = t - self._t
-            b = self._be.b
-            dq = exp_s((float(w[0]) - b[0]) * dt, (float(w[1]) - b[1]) * dt, (float(w[2]) - b[2]) * dt)
+            wx, wy, wz = w.tolist()
+            bx, by, bz = self._be.b.tolist()
+            wx, wy, wz = wx - bx, wy - by, wz - bz
+            dq = exp_s(wx * dt, wy * dt, wz * dt)
             # the average body rate (same frame, same weights; bias-corrected)
             c = math.exp(-dt / self.gravity_tau)
-            wb = rotate_inverse_s(dq, gav[5])
-            wb = tuple(c * u + (1.0 - c) * (float(w[i]) - b[i]) for i, u in enumerate(wb))
+            ux, uy, uz = rotate_inverse_s(dq, gav[5])
+            c1 = 1.0 - c
+            wb = (c * ux + c1 * wx, c * uy + c1 * wy, c * uz + c1 * wz)
             self._gav = (gav[0], rotate_inverse_s(dq, gav[1]), gav[2], gav[3], gav[4], wb,
                          rotate_inverse_s(dq, gav[6]), gav[7], gav[8], gav[9])
         self._be.predict(w, t - self._t)
@@ -866,8 +884,9 @@ class AttitudeFilter:
         if replay or self._replaying:
             return accepted
         h = self._health
-        h[f"{kind}_test_ratio"] = ratio
-        h[f"{kind}_accepted" if accepted else f"{kind}_rejected"] += 1
+        k_ratio, k_acc, k_rej = _KEYS[kind]
+        h[k_ratio] = ratio
+        h[k_acc if accepted else k_rej] += 1
         if self.history_every > 0:
             self.history.record_innovation(self._t, kind, y, S, nis, ratio, accepted)
         if kind in self._consecutive:

@@ -35,13 +35,13 @@ class NominalState:
         self.kf.P = np.array(P, dtype=np.float64)
         self.kf.x = np.zeros(6)
 
+    # ``b`` and ``kf.P`` are never written in place (filterpy and the backends replace them with
+    # new arrays at every predict / update / reset), so a snapshot shares them without copying.
     def get_state(self):
-        return (self.q, self.b.copy(), self.kf.P.copy())
+        return (self.q, self.b, self.kf.P)
 
     def set_state(self, s) -> None:
-        self.q, b, P = s
-        self.b = b.copy()
-        self.kf.P = P.copy()
+        self.q, self.b, self.kf.P = s
         self.kf.x = np.zeros(6)
 
     def _save(self) -> None:
@@ -57,7 +57,8 @@ class NominalState:
     def _inject(self) -> None:
         """Move the error ``kf.x`` into the nominal state and reset it to zero."""
         x = self.kf.x
-        if x[0] != 0.0 or x[1] != 0.0 or x[2] != 0.0:
-            self.q = normalize_s(mul_s(self.q, exp_s(float(x[0]), float(x[1]), float(x[2]))))
+        x0, x1, x2 = x.tolist()[:3]
+        if x0 != 0.0 or x1 != 0.0 or x2 != 0.0:
+            self.q = normalize_s(mul_s(self.q, exp_s(x0, x1, x2)))
         self.b = self.b + x[3:]
         self.kf.x = np.zeros(6)

@@ -29,6 +29,11 @@ from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
 __all__ = ["ErrorStateEKF"]
 
+#: the flat indices of the attitude block F[:3, :3] of the 6x6 F
+_F_ROT = np.array((0, 1, 2, 6, 7, 8, 12, 13, 14))
+#: the flat indices of the attitude columns H[:, :3] of a 2x6 H
+_H2_ATT = np.array((0, 1, 2, 6, 7, 8))
+
 
 class ErrorStateEKF(NominalState):
     """The EKF backend of :class:`polnav.filter.AttitudeFilter` (use that class).
@@ -44,31 +49,33 @@ class ErrorStateEKF(NominalState):
         self.kf = ExtendedKalmanFilter(dim_x=6, dim_z=2)
         self.kf.x = np.zeros(6)
         self._F = np.eye(6)
+        self._F_flat = self._F.reshape(-1)  # a view
+        self._F_dt = 0.0  # the dt of F's bias block (-dt I)
         self._Q = np.zeros((6, 6))
         self._H = {d: np.zeros((d, 6)) for d in (1, 2, 3)}
+        self._H2_flat = self._H[2].reshape(-1)  # a view
 
     # -- propagation ------------------------------------------------------------------------
     def predict(self, omega, dt: float) -> None:
         """Propagate by ``dt`` seconds at the measured body rate ``omega`` (rad/s), held constant."""
-        b = self.b
-        wx = (float(omega[0]) - b[0]) * dt
-        wy = (float(omega[1]) - b[1]) * dt
-        wz = (float(omega[2]) - b[2]) * dt
+        ox, oy, oz = omega.tolist() if type(omega) is np.ndarray else (float(v) for v in omega)
+        bx, by, bz = self.b.tolist()
+        wx = (ox - bx) * dt
+        wy = (oy - by) * dt
+        wz = (oz - bz) * dt
         dq = exp_s(wx, wy, wz)
         self.q = normalize_s(mul_s(self.q, dq))
         # Exp(-w dt) as a matrix = R(dq).T
         w, x, y, z = dq
         F = self._F
-        F[0, 0] = 1 - 2 * (y * y + z * z)
-        F[0, 1] = 2 * (x * y + w * z)
-        F[0, 2] = 2 * (x * z - w * y)
-        F[1, 0] = 2 * (x * y - w * z)
-        F[1, 1] = 1 - 2 * (x * x + z * z)
-        F[1, 2] = 2 * (y * z + w * x)
-        F[2, 0] = 2 * (x * z + w * y)
-        F[2, 1] = 2 * (y * z - w * x)
-        F[2, 2] = 1 - 2 * (x * x + y * y)
-        F[0, 3] = F[1, 4] = F[2, 5] = -dt
+        self._F_flat.put(_F_ROT, (
+            1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y),
+            2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x),
+            2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y),
+        ))
+        if dt != self._F_dt:
+            F[0, 3] = F[1, 4] = F[2, 5] = -dt
+            self._F_dt = dt
         kf = self.kf
         kf.F = F
         kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(wx * wx + wy * wy + wz * wz) / dt)
@@ -80,12 +87,22 @@ class ErrorStateEKF(NominalState):
         """Fuse ``model``; returns ``(nis, y, S)``. The state is updated and the error injected;
         call :meth:`restore` to undo (a rejected measurement)."""
         kf = self.kf
-        self._save()
-        h, H3 = model.predict_and_jacobian(self.q)
+        self._saved = (self.q, self.b, kf.P)  # self._save(), inlined
         H = self._H[model.dim]  # the bias columns stay zero
-        H[:, :3] = H3
+        if model.kind == "vector":  # H[:, :3] = T.T from the model's tangent rows (floats)
+            h = model.predict(self.q)
+            t1, t2 = model._t
+            self._H2_flat.put(_H2_ATT, t1 + t2)
+        else:
+            h, H3 = model.predict_and_jacobian(self.q)
+            H[:, :3] = H3
         kf.update(model.z, lambda _x: H, lambda _x: h, R=model.R, residual=model.residual)
         y = kf.y
-        nis = float(y @ kf.SI @ y)
+        if model.dim == 2:  # y @ SI @ y, in the same order, on floats
+            y0, y1 = y.tolist()
+            (s00, s01), (s10, s11) = kf.SI.tolist()
+            nis = (y0 * s00 + y1 * s10) * y0 + (y0 * s01 + y1 * s11) * y1
+        else:
+            nis = float(y @ kf.SI @ y)
         self._inject()
         return nis, y, kf.S

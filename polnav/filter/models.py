@@ -75,22 +75,25 @@ def tangent_basis(m) -> NDArray[np.float64]:
     return np.array((t1, t2)).T
 
 
-def _unit3_s(v, name: str) -> tuple[float, float, float]:
-    v = np.asarray(v, dtype=np.float64)
+def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
+    """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``."""
+    if type(v) is not np.ndarray or v.dtype != np.float64:
+        v = np.asarray(v, dtype=np.float64)
     if v.shape != (3,):
-        raise PolnavError(f"{name} must be a 3-vector, got shape {v.shape}")
+        raise PolnavError(f"{model}: {what} must be a 3-vector, got shape {v.shape}")
     x, y, z = v.tolist()
     n = math.sqrt(x * x + y * y + z * z)
     if not math.isfinite(n):
-        raise PolnavError(f"{name} must be finite, got {v.tolist()}")
+        raise PolnavError(f"{model}: {what} must be finite, got {v.tolist()}")
     if n == 0:
-        raise PolnavError(f"{name} must not be the zero vector")
+        raise PolnavError(f"{model}: {what} must not be the zero vector")
     return (x / n, y / n, z / n)
 
 
 def _cov(c, shape: tuple[int, int], name: str) -> NDArray[np.float64]:
     """A finite covariance of ``shape``; its symmetric part is used."""
-    c = np.asarray(c, dtype=np.float64)
+    if type(c) is not np.ndarray or c.dtype != np.float64:
+        c = np.asarray(c, dtype=np.float64)
     if c.shape != shape:
         c = np.atleast_2d(c)
         if c.shape != shape:
@@ -98,6 +101,24 @@ def _cov(c, shape: tuple[int, int], name: str) -> NDArray[np.float64]:
     if not math.isfinite(float(c.sum())):
         raise PolnavError(f"{name} must be finite")
     return c
+
+
+def _cov3_s(c, name: str):
+    """A finite 3x3 covariance (:func:`_cov`) as nested lists of floats."""
+    if type(c) is np.ndarray and c.dtype == np.float64 and c.shape == (3, 3):
+        rows = c.tolist()
+    else:
+        rows = _cov(c, (3, 3), f"{name}: covariance").tolist()
+    r0, r1, r2 = rows
+    # the same test as _cov's (a sum that overflows counts as not finite)
+    if not math.isfinite(sum(r0) + sum(r1) + sum(r2)):
+        raise PolnavError(f"{name}: covariance must be finite")
+    return rows
+
+
+#: the measured value of every vector model (read-only, shared)
+_Z2 = np.zeros(2)
+_Z2.flags.writeable = False
 
 
 class VectorModel:
@@ -125,14 +146,21 @@ class VectorModel:
     __slots__ = ("R", "_H", "_m", "_r", "_t", "z")
 
     def __init__(self, meas_body, ref_ned, cov_body, name: str = "vector") -> None:
-        self._m = m = _unit3_s(meas_body, f"{name}: measured body vector")
-        self._r = _unit3_s(ref_ned, f"{name}: NED reference vector")
-        C = _cov(cov_body, (3, 3), f"{name}: covariance")
-        self._t = _tangent_s(m)
-        self._H = Tt = np.array(self._t)
-        self.z = np.zeros(2)
-        Rt = Tt @ C @ Tt.T
-        r00, r11, r01 = float(Rt[0, 0]), float(Rt[1, 1]), 0.5 * float(Rt[0, 1] + Rt[1, 0])
+        self._m = m = _unit3_s(meas_body, name, "measured body vector")
+        self._r = _unit3_s(ref_ned, name, "NED reference vector")
+        C = _cov3_s(cov_body, name)
+        self._t = (t1, t2) = _tangent_s(m)
+        self._H = None  # T.T as an array, built when asked for
+        self.z = _Z2
+        # Rt = T.T C T on floats (the sums in numpy's order: (T.T C) T)
+        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = C
+        ax, ay, az = t1
+        bx, by, bz = t2
+        u0, u1, u2 = ax * c00 + ay * c10 + az * c20, ax * c01 + ay * c11 + az * c21, ax * c02 + ay * c12 + az * c22
+        v0, v1, v2 = bx * c00 + by * c10 + bz * c20, bx * c01 + by * c11 + bz * c21, bx * c02 + by * c12 + bz * c22
+        r00 = u0 * ax + u1 * ay + u2 * az
+        r11 = v0 * bx + v1 * by + v2 * bz
+        r01 = 0.5 * ((u0 * bx + u1 * by + u2 * bz) + (v0 * ax + v1 * ay + v2 * az))
         tr = r00 + r11
         if not (r00 > 0 and r11 > 0 and r00 * r11 - r01 * r01 > 1e-10 * tr * tr):
             raise PolnavError(f"{name}: covariance is singular (or not positive) in the tangent plane of the measured vector")
@@ -149,14 +177,20 @@ class VectorModel:
         """The reference unit vector (NED)."""
         return np.array(self._r)
 
+    def _Tt(self) -> NDArray[np.float64]:
+        H = self._H
+        if H is None:
+            self._H = H = np.array(self._t)
+        return H
+
     @property
     def T(self) -> NDArray[np.float64]:
         """The 3x2 tangent basis ``[t1, t2]`` of the measured vector."""
-        return self._H.T.copy()
+        return self._Tt().T.copy()
 
     @property
     def Tt(self) -> NDArray[np.float64]:
-        return self._H.copy()
+        return self._Tt().copy()
 
     def predict(self, q) -> NDArray[np.float64]:
         hx, hy, hz = rotate_inverse_s(q, self._r)
@@ -170,14 +204,13 @@ class VectorModel:
 
     def predict_and_jacobian(self, q) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``h(q)`` and its Jacobian ``T.T`` (exact at the measurement; see the class)."""
-        return self.predict(q), self._H
+        return self.predict(q), self._Tt()
 
     def jacobian(self, q) -> NDArray[np.float64]:
-        return self._H
+        return self._Tt()
 
-    @staticmethod
-    def residual(a, b):
-        return np.subtract(a, b)
+    #: ``a - b`` (no wrapping: the ufunc itself, one call less per update)
+    residual = staticmethod(np.subtract)
 
     @staticmethod
     def mean(zs, w):

@@ -101,6 +101,13 @@ def to_rotvec(q: ArrayLike) -> NDArray[np.float64]:
 def to_matrix(q: ArrayLike) -> NDArray[np.float64]:
     """``R_nb`` (shape ``(..., 3, 3)``) of the unit quaternion ``q_nb``: ``v_ned = R @ v_body``."""
     q = _q(q)
+    if q.shape == (4,):  # one quaternion: the same formulas on floats (no per-element numpy calls)
+        w, x, y, z = q.tolist()
+        return np.array((
+            (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+        ))
     w, x, y, z = np.moveaxis(q, -1, 0)
     R = np.empty(q.shape[:-1] + (3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)
