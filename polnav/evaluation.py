@@ -316,6 +316,8 @@ def _map(fn, jobs: list, workers: int, what: str) -> list:
 #: The residual accelerometer offset after an autopilot's accelerometer calibration (assumed;
 #: the ICM-42688-P's datasheet zero-g offset, which the default flights draw, is +-20 mg).
 CALIBRATED_ACCEL_MG = 3.0
+#: The horizon roll/pitch sigma of the compass (polnav.compass.horizon's reported sigma floor).
+HORIZON_SIGMA_DEG = 0.25
 BENCH_FLIGHT_DURATION_S = 15.0
 BENCH_FLIGHT_IMU_RATE_HZ = 100.0
 
@@ -356,18 +358,20 @@ def _obs_status(hist: FilterHistory, obs: Sequence[Observation]) -> NDArray[np.i
 
 def _flight_job(args: tuple) -> dict[str, Any]:
     (seed, kind, case, outlier_fraction, latency_s, duration_s, imu_rate_hz, sun_rate_hz, sun_sigma_deg,
-     settle_s, nees_every, error_frame, flight_kwargs, filter_kwargs, airspeed) = args
-    from polnav.flightsim import simulate_flight
+     settle_s, nees_every, error_frame, flight_kwargs, filter_kwargs, airspeed, horizon_sigma_deg) = args
+    from polnav.flightsim import roll_pitch_observations, simulate_flight
 
     fl = simulate_flight(duration_s, imu_rate_hz, seed, **(flight_kwargs or {}))
     t = np.asarray(fl.t, dtype=np.float64)
     q_true = fl.q_at(t)
     obs, outliers = _sun_obs_for_flight(fl, sun_rate_hz, sun_sigma_deg, seed + 7919, outlier_fraction, latency_s)
+    horizon = ([] if horizon_sigma_deg is None else
+               list(roll_pitch_observations(fl, sun_rate_hz, horizon_sigma_deg, seed=seed + 104729, latency_s=latency_s)))
     t0 = time.perf_counter()
     fkw = dict(filter_kwargs or {})
     if airspeed:
         fkw["airspeed_m_s"] = fl.speed_m_s
-    hist = run_filter(t, fl.gyro_meas, fl.acc_meas, obs, kind=kind, **fkw)
+    hist = run_filter(t, fl.gyro_meas, fl.acc_meas, obs + horizon, kind=kind, **fkw)
     wall = time.perf_counter() - t0
     q = _on_grid(hist.t, hist.q_nb, t)
     err_rpy = wrap_angle(np.stack(to_euler_zyx(q)) - np.stack(to_euler_zyx(q_true)))
@@ -406,7 +410,8 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
                      settle_s: float = 2.0, divergence_deg: float = 10.0, nees_every: int = 10,
                      error_frame: str = "body", seed: int = 0, workers: int = 2,
                      cases: Sequence[tuple[str, float, float]] = FLIGHT_CASES, flight_kwargs: dict | None = None,
-                     filter_kwargs: dict | None = None, airspeed: bool = False) -> list[dict[str, Any]]:
+                     filter_kwargs: dict | None = None, airspeed: bool = False,
+                     horizon_sigma_deg: float | None = None) -> list[dict[str, Any]]:
     """Monte Carlo over ``n_flights`` simulated flights (:func:`polnav.flightsim.simulate_flight`,
     ``duration_s`` at ``imu_rate_hz``, seeds ``seed .. seed + n_flights - 1``, the same flights in
     every case and for every kind), for each case of ``cases`` (name, fraction of corrupted sun
@@ -414,7 +419,9 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
     (ephemeris sun, ``sun_sigma_deg`` per tangent axis, default flightsim's compass sigma) at
     ``sun_rate_hz``; the filter gets the accelerometer too, and with ``airspeed`` the flight's
     (true, constant) airspeed ``speed_m_s`` for the centripetal compensation of the gravity
-    direction (``run_filter(airspeed_m_s=)``).
+    direction (``run_filter(airspeed_m_s=)``); with ``horizon_sigma_deg`` the compass' horizon
+    roll/pitch too (:func:`polnav.flightsim.roll_pitch_observations`, at the camera rate, that
+    sigma each).
 
     Metrics per (kind, case), over the samples after ``settle_s``: heading (yaw), roll and pitch
     RMSE pooled over all flights (deg); NEES of the 3-dof attitude error against the attitude
@@ -433,7 +440,7 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
     if error_frame not in ("body", "world"):
         raise PolnavError(f"error_frame is 'body' or 'world', got {error_frame!r}")
     jobs = [(seed + i, kind, name, frac, lat, duration_s, imu_rate_hz, sun_rate_hz, sun_sigma_deg, settle_s,
-             nees_every, error_frame, flight_kwargs, filter_kwargs, bool(airspeed))
+             nees_every, error_frame, flight_kwargs, filter_kwargs, bool(airspeed), horizon_sigma_deg)
             for kind in kinds for name, frac, lat in cases for i in range(n_flights)]
     results = _map(_flight_job, jobs, workers, "flights")
     lo, hi = chi2.ppf([0.025, 0.975], 3)
@@ -585,30 +592,25 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
             rows.append((f"{head}: RMSE ratio vs no latency: heading, total (pooled); total (median per flight)",
                          (f"{r['heading_rmse_ratio_vs_no_latency']:.2f}, {r['total_rmse_ratio_vs_no_latency']:.2f}; "
                          f"{r['total_rmse_ratio_vs_no_latency_median']:.2f}")))
-    # the same flights after an accelerometer calibration: the tilt error an offset leaves maps
-    # into heading through the sun (about tan(sun elevation) times it)
+    # the same flights again: after an accelerometer calibration (the tilt an offset leaves maps
+    # into heading through the sun, about tan(sun elevation) times it); with the airspeed for the
+    # centripetal compensation of gravity (a fixed-wing's pitot; block gravity, where it pays, see
+    # polnav.filter.attitude); with the compass' horizon roll/pitch beside the sun (its reported
+    # sigma, HORIZON_SIGMA_DEG)
     from polnav.flightsim import GRAVITY_M_S2, ICM42688P
 
     imu = replace(ICM42688P, accel_turn_on_bias=CALIBRATED_ACCEL_MG * 1e-3 * GRAVITY_M_S2)
-    case = f"clear, accelerometer offset {CALIBRATED_ACCEL_MG:g} mg"
-    for r in evaluate_flights(nf, workers=workers, cases=((case, 0.0, 0.0),), flight_kwargs={"imu": imu}):
-        head = (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
-                f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
-        rows.append((f"{head}: heading / roll / pitch RMSE",
-                     f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
-        rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
-    # the default flights again with the airspeed: the centripetal compensation of the gravity
-    # direction (a fixed-wing's pitot), against the coordinated turns' tilt; in the block
-    # gravity mode, where it pays (in the inertial mode it did not, see
-    # polnav.filter.attitude's module docstring)
-    case = "clear, airspeed-compensated gravity (gravity_mode=block)"
-    for r in evaluate_flights(nf, workers=workers, cases=((case, 0.0, 0.0),), airspeed=True,
-                              filter_kwargs={"gravity_mode": "block"}):
-        head = (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
-                f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
-        rows.append((f"{head}: heading / roll / pitch RMSE",
-                     f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
-        rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
+    extra = ((f"clear, accelerometer offset {CALIBRATED_ACCEL_MG:g} mg", {"flight_kwargs": {"imu": imu}}),
+             ("clear, airspeed-compensated gravity (gravity_mode=block)",
+              {"airspeed": True, "filter_kwargs": {"gravity_mode": "block"}}),
+             (f"clear, sun + horizon roll/pitch ({HORIZON_SIGMA_DEG:g} deg)", {"horizon_sigma_deg": HORIZON_SIGMA_DEG}))
+    for case, kw in extra:
+        for r in evaluate_flights(nf, workers=workers, cases=((case, 0.0, 0.0),), **kw):
+            head = (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
+                    f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
+            rows.append((f"{head}: heading / roll / pitch RMSE",
+                         f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
+            rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
     for r in bench_filter_speed(repeat=max(1, repeat)):
         rows.append((f"filter {r['kind']}: predict / update_gravity / update_sun",
                      f"{r['predict_us']:.0f} / {r['update_gravity_us']:.0f} / {r['update_sun_us']:.0f} us"))

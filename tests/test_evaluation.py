@@ -219,3 +219,16 @@ def test_flight_bench_with_airspeed_runs():
     rows = evaluate_flights(1, kinds=("ekf",), duration_s=8.0, imu_rate_hz=100.0, workers=1,
                             cases=(("clear", 0.0, 0.0),), airspeed=True)
     assert len(rows) == 1 and rows[0]["n_flights"] == 1 and np.isfinite(rows[0]["heading_rmse_deg"])
+
+
+def test_flight_bench_with_the_horizon_fuses_roll_pitch():
+    """evaluate_flights(horizon_sigma_deg=) adds the horizon's roll/pitch: a tilt reference the
+    accelerometer's offset and the turns do not bias, so roll/pitch come out better."""
+    from polnav.evaluation import evaluate_flights
+
+    kw = dict(kinds=("ekf",), duration_s=10.0, imu_rate_hz=100.0, workers=1, cases=(("clear", 0.0, 0.0),))
+    sun_only = evaluate_flights(2, **kw)[0]
+    with_horizon = evaluate_flights(2, horizon_sigma_deg=0.25, **kw)[0]
+    for k in ("roll_rmse_deg", "pitch_rmse_deg"):
+        assert with_horizon[k] < sun_only[k]
+    assert with_horizon["n_obs"] == sun_only["n_obs"]  # counts the sun observations only
