@@ -51,6 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
+from polnav.filter.imu_noise import IMU_PRESETS as IMU_NOISE
 from polnav.filter.observation import Observation
 from polnav.sun import solar_position
 from polnav.timeconv import to_posix_seconds
@@ -150,6 +151,9 @@ class ImuSpec:
                 f"+-{self.accel_turn_on_bias / _MG:.0f} mg, bias RW {self.accel_bias_rw:.1e} m/s^2/sqrt(s)")
 
 
+#: The noise densities are the filter's datasheet presets (:data:`polnav.filter.imu_noise.IMU_PRESETS`),
+#: one source for both; the rest of the sensor model is here.
+#:
 #: TDK InvenSense ICM-42688-P (datasheet DS-000347, rev 1.x, electrical characteristics):
 #: gyro rate noise spectral density 0.0028 deg/s/sqrt(Hz), zero-rate output offset +-0.5 deg/s
 #: (board level), full scale +-2000 deg/s; accelerometer noise spectral density 70 ug/sqrt(Hz)
@@ -158,7 +162,7 @@ class ImuSpec:
 #: the datasheet: assumed, typical of consumer MEMS over a minute.
 ICM42688P = ImuSpec(
     name="ICM-42688-P",
-    gyro_noise_density=0.0028 * _DEG, accel_noise_density=70.0 * _UG,
+    gyro_noise_density=IMU_NOISE["icm-42688-p"].gyro_noise, accel_noise_density=IMU_NOISE["icm-42688-p"].acc_noise,
     gyro_turn_on_bias=0.5 * _DEG, accel_turn_on_bias=20.0 * _MG,
     gyro_bias_rw=3e-5, accel_bias_rw=1e-4,
     gyro_range=2000.0 * _DEG, accel_range=16.0 * GRAVITY_M_S2,
@@ -174,7 +178,7 @@ ICM42688P = ImuSpec(
 #: (gyro 5e-5 rad/s/sqrt(s), accel 2e-4 m/s^2/sqrt(s)).
 BMI088 = ImuSpec(
     name="BMI088",
-    gyro_noise_density=0.014 * _DEG, accel_noise_density=175.0 * _UG,
+    gyro_noise_density=IMU_NOISE["bmi088"].gyro_noise, accel_noise_density=IMU_NOISE["bmi088"].acc_noise,
     gyro_turn_on_bias=1.0 * _DEG, accel_turn_on_bias=20.0 * _MG,
     gyro_bias_rw=5e-5, accel_bias_rw=2e-4,
     gyro_range=2000.0 * _DEG, accel_range=24.0 * GRAVITY_M_S2,
