@@ -32,10 +32,9 @@ from polnav.camera.inverse import stokes_image
 from polnav.camera.presets import default_fisheye_spec
 from polnav.camera.render import NoiseSpec
 from polnav.errors import PolnavError
-from polnav.estimate import Ephemeris, observe, sun_observation
+from polnav.estimate import Ephemeris, observe, roll_pitch_observation, sun_observation
 from polnav.filter import quaternion as quat
 from polnav.filter import run_filter
-from polnav.filter.observation import Observation
 from polnav.flightsim import simulate_flight
 from polnav.io.camera_file import save_camera
 from polnav.scenario import Shot, render_shot, write_shot
@@ -55,15 +54,6 @@ DEMO_SETTLE_S = 5.0
 
 def _wrap_deg(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + 180.0) % 360.0 - 180.0
-
-
-def _roll_pitch_observation(rec: dict[str, Any], t: float, t_arrival: float) -> Observation | None:
-    """The compass' polarization-horizon roll/pitch as a filter observation (None if not found)."""
-    if rec["roll_deg"] is None:
-        return None
-    sig = np.deg2rad(np.asarray(rec["roll_pitch_sigma_deg"], dtype=np.float64))
-    return Observation(t=t, kind="roll_pitch", z=np.deg2rad([rec["roll_deg"], rec["pitch_deg"]]),
-                       cov=np.diag(sig**2), t_arrival=t_arrival)
 
 
 def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, camera_path: str | Path | None = None,
@@ -97,7 +87,7 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
         rec = observe(camera, rendered.frames, ephemeris=Ephemeris(sun_ned[k], float(elev[k])),
                       roll_rad=None, pitch_rad=None)  # the horizon's
         for o in (sun_observation(rec, camera, t, sun_ned[k], t + DEMO_LATENCY_S),
-                  _roll_pitch_observation(rec, t, t + DEMO_LATENCY_S)):
+                  roll_pitch_observation(rec, t, t + DEMO_LATENCY_S)):
             if o is not None:
                 observations.append(o)
         sun_err = (float(np.rad2deg(np.arccos(np.clip(np.dot(rec["sun_body"], truth["sun_body"]), -1.0, 1.0))))

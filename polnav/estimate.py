@@ -136,3 +136,14 @@ def sun_observation(record: dict[str, Any], camera: Camera, t: float, sun_ned: n
     cov = R @ np.asarray(record["sun_cov_camera"], dtype=np.float64) @ R.T
     return Observation(t=float(t), kind="sun", z=z / np.linalg.norm(z), cov=0.5 * (cov + cov.T),
                        ref=np.asarray(sun_ned, dtype=np.float64), t_arrival=float(t if t_arrival is None else t_arrival))
+
+
+def roll_pitch_observation(record: dict[str, Any], t: float, t_arrival: float | None = None) -> Observation | None:
+    """The record's polarization-horizon roll/pitch as the filter's ``roll_pitch``
+    :class:`~polnav.filter.observation.Observation` (its reported sigmas, uncorrelated), or
+    ``None`` when the horizon was not found."""
+    if record["roll_deg"] is None:
+        return None
+    sig = np.deg2rad(np.asarray(record["roll_pitch_sigma_deg"], dtype=np.float64))
+    return Observation(t=float(t), kind="roll_pitch", z=np.deg2rad([record["roll_deg"], record["pitch_deg"]]),
+                       cov=np.diag(sig**2), t_arrival=float(t if t_arrival is None else t_arrival))

@@ -316,6 +316,8 @@ def _map(fn, jobs: list, workers: int, what: str) -> list:
 #: The residual accelerometer offset after an autopilot's accelerometer calibration (assumed;
 #: the ICM-42688-P's datasheet zero-g offset, which the default flights draw, is +-20 mg).
 CALIBRATED_ACCEL_MG = 3.0
+#: Flights of the full-path case (rendered frames through the compass): 30 frames each.
+RENDERED_FLIGHTS = 6
 #: The horizon roll/pitch sigma of the compass (polnav.compass.horizon's reported sigma floor).
 HORIZON_SIGMA_DEG = 0.25
 BENCH_FLIGHT_DURATION_S = 15.0
@@ -483,6 +485,53 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
     return rows
 
 
+def _rendered_flight_job(args: tuple) -> list[dict[str, Any]]:
+    seed, kinds, duration_s, imu_rate_hz, camera_rate_hz, size, settle_s = args
+    from polnav.camera.camera import Camera
+    from polnav.camera.presets import default_fisheye_spec
+    from polnav.flightsim import rendered_observations, simulate_flight
+
+    fl = simulate_flight(duration_s, imu_rate_hz, seed)
+    obs = rendered_observations(fl, Camera(default_fisheye_spec(*size)), camera_rate_hz, seed=seed, blind=True)
+    t = np.asarray(fl.t, dtype=np.float64)
+    q_true = fl.q_at(t)
+    out = []
+    for kind in kinds:
+        hist = run_filter(t, fl.gyro_meas, fl.acc_meas, list(obs) + obs.horizon, kind=kind)
+        q = _on_grid(hist.t, hist.q_nb, t)
+        err = wrap_angle(np.stack(to_euler_zyx(q)) - np.stack(to_euler_zyx(q_true)))
+        m = (t >= settle_s) & np.isfinite(q).all(axis=1)
+        out.append({"seed": seed, "kind": kind, "mse": np.mean(err[:, m] ** 2, axis=1), "frames": obs.frames,
+                    "sun_fixes": len(obs), "horizon_fixes": len(obs.horizon), "sun_errors": obs.error_rad})
+    return out
+
+
+def evaluate_rendered_flights(n_flights: int = 6, kinds: Sequence[str] = ("ekf", "ukf"), *,
+                              duration_s: float = BENCH_FLIGHT_DURATION_S, imu_rate_hz: float = BENCH_FLIGHT_IMU_RATE_HZ,
+                              camera_rate_hz: float = 2.0, size: tuple[int, int] = (612, 512), settle_s: float = 2.0,
+                              seed: int = 0, workers: int = 2) -> list[dict[str, Any]]:
+    """The full path: ``n_flights`` simulated flights whose camera frames (``size``, fisheye DoFP,
+    8 bit, sensor noise, at ``camera_rate_hz``) are rendered and run through the whole compass
+    blind to the truth (:func:`polnav.flightsim.rendered_observations` with ``blind``: its own
+    horizon's roll/pitch for the sun/anti-sun choice), its sun vectors and horizon roll/pitch
+    fused with the IMU by each filter ``kind``. Returns one dict per kind: heading / roll / pitch
+    RMSE (deg) after ``settle_s``, frames, sun and horizon fixes, and the compass' median sun
+    vector error (deg)."""
+    jobs = [(seed + i, tuple(kinds), duration_s, imu_rate_hz, camera_rate_hz, tuple(size), settle_s)
+            for i in range(n_flights)]
+    results = [r for rs in _map(_rendered_flight_job, jobs, workers, "rendered flights") for r in rs]
+    rows = []
+    for kind in kinds:
+        rs = [r for r in results if r["kind"] == kind]
+        rmse = np.rad2deg(np.sqrt(np.mean([r["mse"] for r in rs], axis=0)))
+        rows.append({"kind": kind, "n_flights": len(rs), "roll_rmse_deg": float(rmse[0]),
+                     "pitch_rmse_deg": float(rmse[1]), "heading_rmse_deg": float(rmse[2]),
+                     "frames": int(sum(r["frames"] for r in rs)), "sun_fixes": int(sum(r["sun_fixes"] for r in rs)),
+                     "horizon_fixes": int(sum(r["horizon_fixes"] for r in rs)),
+                     "sun_error_median_deg": float(np.rad2deg(np.median(np.concatenate([r["sun_errors"] for r in rs]))))})
+    return rows
+
+
 # -- 4. speed ---------------------------------------------------------------------------------
 def bench_filter_speed(kinds: Sequence[str] = ("ekf", "ukf"), n: int = 2000, repeat: int = 3,
                        imu_rate_hz: float = 400.0, camera_rate_hz: float = 30.0, gravity_rate_hz: float = 50.0,
@@ -611,6 +660,13 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
             rows.append((f"{head}: heading / roll / pitch RMSE",
                          f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
             rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
+    for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers):
+        head = (f"filter full path {r['kind']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, rendered 612x512 "
+                f"frames at 2 Hz through the compass, sun + horizon)")
+        rows.append((f"{head}: heading / roll / pitch RMSE",
+                     f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
+        rows.append((f"{head}: sun fixes, horizon fixes of frames; sun vector error median",
+                     f"{r['sun_fixes']}, {r['horizon_fixes']} of {r['frames']}; {r['sun_error_median_deg']:.3f} deg"))
     for r in bench_filter_speed(repeat=max(1, repeat)):
         rows.append((f"filter {r['kind']}: predict / update_gravity / update_sun",
                      f"{r['predict_us']:.0f} / {r['update_gravity_us']:.0f} / {r['update_sun_us']:.0f} us"))

@@ -528,12 +528,15 @@ class SimObservations(list):
     * ``truth`` (m, k): the noise-free measurement (sun in body, yaw, roll/pitch);
     * ``error_rad`` (m,): angle between measurement and truth (rad);
     * ``frames``, ``skipped``, ``reasons``: frames attempted, frames with no observation, and
-      why (full path; ``frames == len(self) + skipped``).
+      why (full path; ``frames == len(self) + skipped``);
+    * ``horizon``: the compass' horizon roll/pitch observations of the same frames (full path).
     """
 
     def __init__(self, obs: list[Observation], *, outlier: NDArray, truth: NDArray, error_rad: NDArray,
-                 frames: int | None = None, skipped: int = 0, reasons: dict[str, int] | None = None) -> None:
+                 frames: int | None = None, skipped: int = 0, reasons: dict[str, int] | None = None,
+                 horizon: list[Observation] | None = None) -> None:
         super().__init__(obs)
+        self.horizon = list(horizon or [])
         self.outlier = np.asarray(outlier, dtype=bool)
         self.truth = np.asarray(truth, dtype=np.float64)
         self.error_rad = np.asarray(error_rad, dtype=np.float64)
@@ -689,22 +692,30 @@ def _scalar_like(t: NDArray, truth: NDArray, sig: NDArray, kind: str, frac: floa
 def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *, sky: Any = None,
                           noise: Any = None, seed: int = 0, max_frames: int | None = None,
                           latency_s: float = 0.0, t0_s: float = 0.0, outlier_sigmas: float = 5.0,
+                          blind: bool = False,
                           progress: Callable[[int, int], None] | None = None) -> SimObservations:
     """Full-path ``sun`` observations: each exposure at ``t0_s + k / rate_hz`` (the first
     ``max_frames``) rendered at the true attitude (:func:`polnav.camera.render.render_frames`,
     ``sky`` default a clear :class:`~polnav.sky.rayleigh.RayleighSky`, ``noise`` default
     ``NoiseSpec("sensor")``) and run through the compass (:func:`polnav.estimate.observe`) with
-    the ephemeris and the true roll/pitch (as the attitude filter would supply them).
+    the ephemeris and the true roll/pitch (as the attitude filter would supply them), or with
+    ``blind`` its own horizon's (:func:`polnav.estimate.observe` with ``roll_rad=None``).
 
     Each fix gives ``z = sun_body`` with ``cov = R_body_camera C_camera R_body_camera^T``
     (the record's ``sun_cov_camera``, rank 2) and ``ref`` the ephemeris sun. Frames with no
     fix, or whose sun/anti-sun choice stayed ambiguous, are skipped and counted
     (``.skipped``, ``.reasons``). ``.outlier`` marks fixes off by more than ``outlier_sigmas``
-    of their own sigma (``sqrt(trace(cov) / 2)``). ``progress(done, total)`` after each frame.
+    of their own sigma (``sqrt(trace(cov) / 2)``). ``.horizon``: the horizon's roll/pitch
+    observations where it was found. ``progress(done, total)`` after each frame.
     """
     from polnav.camera.camera import Camera
     from polnav.camera.render import NoiseSpec, Scene, render_frames
-    from polnav.estimate import Ephemeris, observe, sun_observation
+    from polnav.estimate import (
+        Ephemeris,
+        observe,
+        roll_pitch_observation,
+        sun_observation,
+    )
     from polnav.sky.rayleigh import RayleighSky
 
     if not isinstance(camera, Camera):
@@ -722,14 +733,18 @@ def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *,
     R_all = flight.R_nb_at(t)
     eul = flight.euler_at(t)
     rng = np.random.default_rng(seed)
-    obs, truth, err, outl = [], [], [], []
+    obs, truth, err, outl, horizon = [], [], [], [], []
     reasons: dict[str, int] = {}
     for i in range(len(t)):  # one render + compass per frame: the expensive part, not vectorizable
         rendered = render_frames(camera, Scene(sky, s_ned[i], R_all[i]), noise, rng=rng)
+        rp = (None, None) if blind else (float(eul[i, 0]), float(eul[i, 1]))
         rec = observe(camera, rendered.frames, ephemeris=Ephemeris(s_ned[i], float(elev[i])),
-                      roll_rad=float(eul[i, 0]), pitch_rad=float(eul[i, 1]))
+                      roll_rad=rp[0], pitch_rad=rp[1])
         if progress is not None:
             progress(i + 1, len(t))
+        h = roll_pitch_observation(rec, float(t[i]), float(t[i]) + lat)
+        if h is not None:
+            horizon.append(h)
         o = sun_observation(rec, camera, float(t[i]), s_ned[i], float(t[i]) + lat)
         if o is None:
             why = rec["reason"] or ("ambiguous sun/anti-sun" if rec["valid"] else "no fix")
@@ -743,4 +758,5 @@ def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *,
         err.append(e)
         outl.append(e > k_out * sig)
     return SimObservations(obs, outlier=np.array(outl, dtype=bool), truth=np.array(truth).reshape(-1, 3),
-                           error_rad=np.array(err), frames=len(t), skipped=len(t) - len(obs), reasons=reasons)
+                           error_rad=np.array(err), frames=len(t), skipped=len(t) - len(obs), reasons=reasons,
+                           horizon=horizon)

@@ -232,3 +232,16 @@ def test_flight_bench_with_the_horizon_fuses_roll_pitch():
     for k in ("roll_rmse_deg", "pitch_rmse_deg"):
         assert with_horizon[k] < sun_only[k]
     assert with_horizon["n_obs"] == sun_only["n_obs"]  # counts the sun observations only
+
+
+def test_full_path_flights_render_fuse_and_score():
+    """evaluate_rendered_flights: frames rendered and run through the blind compass, its sun
+    vectors and horizon roll/pitch fused; a short flight gives a fix on every frame and a
+    sub-degree attitude."""
+    from polnav.evaluation import evaluate_rendered_flights
+
+    (r,) = evaluate_rendered_flights(1, ("ekf",), duration_s=4.0, imu_rate_hz=100.0, camera_rate_hz=1.0,
+                                     size=(306, 256), settle_s=1.0, workers=1)
+    assert r["frames"] == 4 and r["sun_fixes"] == 4 and r["horizon_fixes"] >= 3
+    assert r["sun_error_median_deg"] < 0.2
+    assert max(r["heading_rmse_deg"], r["roll_rmse_deg"], r["pitch_rmse_deg"]) < 1.0
