@@ -307,12 +307,6 @@ def _map(fn, jobs: list, workers: int, what: str) -> list:
 
 
 # -- 3. simulated flights ---------------------------------------------------------------------
-#: Default flight length and IMU rate of the Monte Carlo, chosen for the time budget: the whole
-#: ``bench_filter`` (BROAD, then 100 flights x 3 cases x EKF + UKF) in about 5 minutes on 2 cores.
-#: Measured on 2 busy cores: ~0.15 ms (EKF) and ~0.65 ms (UKF) per IMU step with its gravity and
-#: sun updates, 2 to 2.5 times that in the 200 ms latency case (its replays); the flights take
-#: ~4.5 minutes, BROAD ~25 s, the speed bench ~12 s. 30 s at 200 Hz would take four times as long. Raise these when the
-#: filters get faster.
 #: The residual accelerometer offset after an autopilot's accelerometer calibration (assumed;
 #: the ICM-42688-P's datasheet zero-g offset, which the default flights draw, is +-20 mg).
 CALIBRATED_ACCEL_MG = 3.0
@@ -320,6 +314,13 @@ CALIBRATED_ACCEL_MG = 3.0
 RENDERED_FLIGHTS = 6
 #: The horizon roll/pitch sigma of the compass (polnav.compass.horizon's reported sigma floor).
 HORIZON_SIGMA_DEG = 0.25
+#: Default flight length and IMU rate of the Monte Carlo, chosen for the time budget: the whole
+#: ``bench_filter`` (BROAD, 100 flights x 6 cases x EKF + UKF, the 6 rendered flights, the speed)
+#: in about 6.5 minutes on 2 cores.
+#: Measured on 2 busy cores: ~0.15 ms (EKF) and ~0.65 ms (UKF) per IMU step with its gravity and
+#: sun updates, 2 to 2.5 times that in the 200 ms latency case (its replays); the flights take
+#: ~4.5 minutes, BROAD ~25 s, the speed bench ~12 s. 30 s at 200 Hz would take four times as long. Raise these when the
+#: filters get faster.
 BENCH_FLIGHT_DURATION_S = 15.0
 BENCH_FLIGHT_IMU_RATE_HZ = 100.0
 
@@ -600,6 +601,16 @@ def _fmt_broad(r: dict) -> str:
     return f"{r['total_rmse_deg']:.2f} / {r['heading_rmse_deg']:.2f} / {r['inclination_rmse_deg']:.2f} deg"
 
 
+def _rmse_row(head: str, r: dict[str, Any]) -> tuple[str, str]:
+    return (f"{head}: heading / roll / pitch RMSE",
+            f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg")
+
+
+def _flights_head(r: dict[str, Any]) -> str:
+    return (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
+            f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
+
+
 def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterable[str | Path] | None = None,
                  workers: int = 2) -> list[tuple[str, str]]:
     """Issue 5's evaluation as ``polnav bench`` rows: BROAD (polnav EKF/UKF with synthesized sun
@@ -625,10 +636,8 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
             rows.append(("filter BROAD vqf 6D heading", VQF_6D_HEADING_NOTE))
     nf = int(os.environ.get("POLNAV_BENCH_FLIGHTS", "100")) if n_flights is None else n_flights
     for r in evaluate_flights(nf, workers=workers):
-        head = (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
-                f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
-        rows.append((f"{head}: heading / roll / pitch RMSE",
-                     f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
+        head = _flights_head(r)
+        rows.append(_rmse_row(head, r))
         rows.append((f"{head}: NEES mean (3 ideal) / median (2.37), in 95 % band, ANEES in band",
                      (f"{r['nees_mean']:.2f} / {r['nees_median']:.2f}, {100 * r['nees_in_95']:.0f} %, "
                       f"{100 * r['anees_in_95']:.0f} %")))
@@ -655,16 +664,13 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
              (f"clear, sun + horizon roll/pitch ({HORIZON_SIGMA_DEG:g} deg)", {"horizon_sigma_deg": HORIZON_SIGMA_DEG}))
     for case, kw in extra:
         for r in evaluate_flights(nf, workers=workers, cases=((case, 0.0, 0.0),), **kw):
-            head = (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
-                    f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
-            rows.append((f"{head}: heading / roll / pitch RMSE",
-                         f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
+            head = _flights_head(r)
+            rows.append(_rmse_row(head, r))
             rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
     for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers):
         head = (f"filter full path {r['kind']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, rendered 612x512 "
                 f"frames at 2 Hz through the compass, sun + horizon)")
-        rows.append((f"{head}: heading / roll / pitch RMSE",
-                     f"{r['heading_rmse_deg']:.3f} / {r['roll_rmse_deg']:.3f} / {r['pitch_rmse_deg']:.3f} deg"))
+        rows.append(_rmse_row(head, r))
         rows.append((f"{head}: sun fixes, horizon fixes of frames; sun vector error median",
                      f"{r['sun_fixes']}, {r['horizon_fixes']} of {r['frames']}; {r['sun_error_median_deg']:.3f} deg"))
     for r in bench_filter_speed(repeat=max(1, repeat)):

@@ -69,6 +69,24 @@ def att_err(q_est, q_true):
     return Q.to_rotvec(Q.multiply(Q.conjugate(q_est), q_true))
 
 
+def run_late_and_now(tr, acc, **kw):
+    """The same sun vectors 200 ms late and on time through run_filter: ``(late, h_late, h_now)``,
+    with the checks every replay test shares: all late ones fused at their own time and
+    accepted, the end state equal to the on-time run's (to 1e-6 of its sigma), and the states
+    recorded while they waited different (latency mattered)."""
+    late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
+    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
+    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
+    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
+    assert h1.health["delayed"] == len(late) and h1.health["sun_accepted"] == len(late)
+    err = att_err(h1.q_nb[-1], h0.q_nb[-1])
+    sig = np.sqrt(np.diag(h1.P[-1])[:3])
+    assert np.all(np.abs(err) < 1e-6 * sig), (err / DEG, sig / DEG)
+    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
+    assert np.abs(h1.q_nb - h0.q_nb).max() > 1e-6
+    return late, h1, h0
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_zero_noise_converges_to_the_truth(kind):
     tr = Truth(T=10.0)
@@ -156,25 +174,14 @@ def test_delayed_observation_is_fused_at_its_own_time(kind):
     """Sun vectors 200 ms late (fused at their own time by replay) give the zero-latency result."""
     tr = Truth(T=6.0, rate=200.0, seed=4, arw=0.01 * DEG, bias=(0.2 * DEG, 0, 0))
     acc = tr.acc(sigma=0.05)
-    late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
-    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
-    kw = {"kind": kind, "q_nb0": tr.q(0.0), "gravity_rate_hz": 50.0}
-    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
-    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
-    n = len(late)
-    assert h1.health["delayed"] == n and h1.health["too_old"] == 0 and h1.health["sun_accepted"] == n
+    _, h1, h0 = run_late_and_now(tr, acc, kind=kind, q_nb0=tr.q(0.0), gravity_rate_hz=50.0)
+    assert h1.health["too_old"] == 0
     # the last observation arrived 0.2 s before the end: both runs fused the same data
-    err = att_err(h1.q_nb[-1], h0.q_nb[-1])
-    sig = np.sqrt(np.diag(h1.P[-1])[:3])
-    assert np.all(np.abs(err) < 1e-6 * sig), (err / DEG, sig / DEG)
-    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
     assert np.allclose(h1.gyro_bias[-1], h0.gyro_bias[-1], atol=1e-6 * np.sqrt(h1.P[-1][3, 3]))
     # the same observations at their own times: the same innovations
     s0, s1 = h0.innovations("sun"), h1.innovations("sun")
     assert np.allclose(s1["innov_t"], s0["innov_t"])
     assert np.allclose(s1["innov"][:, :2], s0["innov"][:, :2], atol=1e-9)
-    # and the states recorded while the late ones were waiting differed (latency mattered)
-    assert np.abs(h1.q_nb - h0.q_nb).max() > 1e-6
 
 
 def test_observation_older_than_the_horizon_is_rejected_and_counted():
@@ -462,21 +469,11 @@ def test_inertial_gravity_with_delayed_observations_replays_exactly(kind):
     gravity samples after them) and late accelerometer samples give the zero-latency result."""
     tr = Truth(T=5.0, rate=200.0, seed=4, arw=0.01 * DEG, bias=(0.2 * DEG, 0, 0))
     acc = tr.acc(sigma=0.3)
-    late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
-    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
-    kw = {"kind": kind, "q_nb0": tr.q(0.0), "gravity_mode": "inertial", "gravity_tau_s": 1.0}
-    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
-    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
-    n = len(late)
-    assert h1.health["delayed"] == n and h1.health["sun_accepted"] == n
+    late, h1, h0 = run_late_and_now(tr, acc, kind=kind, q_nb0=tr.q(0.0), gravity_mode="inertial", gravity_tau_s=1.0)
     assert h0.health["gravity_accepted"] == h1.health["gravity_accepted"] >= 10
-    sig = np.sqrt(np.diag(h1.P[-1])[:3])
-    assert np.all(np.abs(att_err(h1.q_nb[-1], h0.q_nb[-1])) < 1e-6 * sig)
-    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
     # the averages were fused at the same times (the innovations recorded differ: they are the
     # first fusion's, before the late sun vector corrected the state)
     assert np.allclose(h1.innovations("gravity")["innov_t"], h0.innovations("gravity")["innov_t"])
-    assert np.abs(h1.q_nb - h0.q_nb).max() > 1e-6
 
     # accelerometer samples 50 ms late (each inserted at its own time by replay): the same end
     def feed(delay):
@@ -490,11 +487,9 @@ def test_inertial_gravity_with_delayed_observations_replays_exactly(kind):
             while pending and pending[0][0] <= ti + 1e-12:
                 _, ts, a = pending.pop(0)
                 f.update_gravity(a, ts)
-            for o in now:
+            for o in late:  # the sun vectors on time
                 if abs(o.t - ti) < 0.5 / 200:
                     f.update(o)
-        for _, ts, a in pending:  # the last ones arrive after the gyro's end
-            f.update_gravity(a, ts)
         for _, ts, a in pending:  # the last ones arrive after the gyro's end
             f.update_gravity(a, ts)
         return f
@@ -554,20 +549,10 @@ def test_airspeed_compensated_gravity_replays_delayed_observations_exactly(mode,
     tr, f = _coordinated_turn(25.0, 15.0, T=5.0, rate=200.0, seed=4, arw=0.01 * DEG)
     tr.gyro = tr.gyro + np.array([0.0, 0.2 * DEG, -0.1 * DEG])
     acc = f + 0.3 * tr.rng.normal(size=f.shape)
-    late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
-    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
     speed = 15.0 + 0.5 * np.sin(tr.t)
-    kw = {"q_nb0": tr.q(0.0), "gravity_mode": mode, "airspeed_m_s": speed,
-          "gravity_airspeed_bias_corrected": corrected}
-    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
-    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
-    n = len(late)
-    assert h1.health["delayed"] == n and h1.health["sun_accepted"] == n
+    _, h1, h0 = run_late_and_now(tr, acc, q_nb0=tr.q(0.0), gravity_mode=mode, airspeed_m_s=speed,
+                                 gravity_airspeed_bias_corrected=corrected)
     assert h0.health["gravity_accepted"] == h1.health["gravity_accepted"] >= 10
-    sig = np.sqrt(np.diag(h1.P[-1])[:3])
-    assert np.all(np.abs(att_err(h1.q_nb[-1], h0.q_nb[-1])) < 1e-6 * sig)
-    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
-    assert np.abs(h1.q_nb - h0.q_nb).max() > 1e-6
 
 
 def test_bad_airspeed_is_rejected():

@@ -69,9 +69,6 @@ class ImuNoise:
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v >= 0):
                 raise PolnavError(f"ImuNoise.{name} must be a finite number >= 0, got {v!r}")
-        if self.gyro_noise == 0 and self.gyro_bias_walk == 0:
-            # allowed (zero-noise simulations), but the filter then needs a floor: see discrete_q
-            pass
 
     @classmethod
     def from_datasheet(
