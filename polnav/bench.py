@@ -9,7 +9,8 @@ from __future__ import annotations
 import os
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -25,6 +26,22 @@ def best_time(fn: Callable[[], object], repeat: int) -> float:
         fn()
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+@contextmanager
+def one_core() -> Iterator[None]:
+    """Run the block pinned to one CPU (the last this process may use; Linux), as a real-time
+    task on a companion computer would be: a single-threaded loop timed without the scheduler
+    moving it between cores, which here spreads repeated runs by about 10 %. Elsewhere, as is."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield
+        return
+    cpus = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {max(cpus)})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, cpus)
 
 
 def bench_sun(repeat: int) -> list[tuple[str, str]]:

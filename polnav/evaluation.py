@@ -538,37 +538,47 @@ def bench_filter_speed(kinds: Sequence[str] = ("ekf", "ukf"), n: int = 2000, rep
                        imu_rate_hz: float = 400.0, camera_rate_hz: float = 30.0, gravity_rate_hz: float = 50.0,
                        filter_kwargs: dict | None = None) -> list[dict[str, Any]]:
     """Microseconds per ``predict``, ``update_gravity`` and ``update_sun`` for each filter kind
-    (best of ``repeat`` runs of ``n`` calls, one warm-up) and the CPU share of one core for an
-    ``imu_rate_hz`` IMU (a predict per sample), gravity updates at ``gravity_rate_hz`` (what
-    ``run_filter`` does by default) and a ``camera_rate_hz`` camera (a sun update per frame)."""
+    (best of ``repeat`` runs of ``n`` calls, one warm-up), per *step* (a predict followed by a
+    sun update, alternating as in operation: slower than the sum of the two timed alone, whose
+    code then stays in the CPU's caches), and the CPU share of one core for an ``imu_rate_hz``
+    IMU (a predict per sample), gravity updates at ``gravity_rate_hz`` (what ``run_filter``
+    does by default) and a ``camera_rate_hz`` camera (a sun update per frame). The gravity
+    average of the default ``gravity_mode="inertial"`` is running. Timed on one core
+    (:func:`polnav.bench.one_core`)."""
+    from polnav.bench import one_core
+
     sun_ned = _default_sun_ned()
     rows = []
     for kind in kinds:
         f = AttitudeFilter(kind=kind, **(filter_kwargs or {}))
         f.initialize(q_nb=np.array([1.0, 0.0, 0.0, 0.0]), t=0.0)
-        per = _time_filter_calls(f, sun_ned, n, repeat, 1.0 / imu_rate_hz)
+        with one_core():
+            per = _time_filter_calls(f, sun_ned, n, repeat, 1.0 / imu_rate_hz)
         share = (imu_rate_hz * per["predict"] + gravity_rate_hz * per["update_gravity"]
                  + camera_rate_hz * per["update_sun"]) * 1e-6
         rows.append({"kind": kind, "predict_us": per["predict"], "update_gravity_us": per["update_gravity"],
-                     "update_sun_us": per["update_sun"], "cpu_share": share, "imu_rate_hz": imu_rate_hz,
-                     "gravity_rate_hz": gravity_rate_hz, "camera_rate_hz": camera_rate_hz})
+                     "update_sun_us": per["update_sun"], "step_us": per["step"], "cpu_share": share,
+                     "imu_rate_hz": imu_rate_hz, "gravity_rate_hz": gravity_rate_hz, "camera_rate_hz": camera_rate_hz})
     return rows
 
 
 def _time_filter_calls(f: AttitudeFilter, sun_ned: NDArray, n: int, repeat: int, dt: float) -> dict[str, float]:
     """Best-of-``repeat`` microseconds per call of ``f.predict``, ``f.update_gravity`` and
-    ``f.update_sun`` (``n`` calls each, after one warm-up batch). The sun update uses the body
-    sun vector of the current estimate and its tangent-plane covariance (a consistent
-    measurement); computing them is timed on its own and subtracted."""
+    ``f.update_sun`` (``n`` calls each, after one warm-up batch), and per ``step`` (``predict``
+    then ``update_sun``). The sun measurements are the body sun vector of the estimate (a
+    consistent measurement) with its tangent-plane covariance: for ``update_sun`` computing
+    them is timed on its own and subtracted; for ``step`` they are computed before the timed
+    loop, along the attitudes the constant rate will take the estimate through."""
     from polnav.bench import best_time
 
     gyro = np.array([0.01, -0.02, 0.03])
     acc = np.array([0.0, 0.0, -9.81])
     var = np.deg2rad(0.2) ** 2
     clock = [0.0]
+    f.update_gravity(acc, clock[0])  # start the gravity average
 
-    def sun_measurement() -> tuple[NDArray, NDArray]:
-        z = rotate_inverse(f.q_nb, sun_ned)
+    def sun_measurement(q: NDArray) -> tuple[NDArray, NDArray]:
+        z = rotate_inverse(q, sun_ned)
         return z, var * (np.eye(3) - np.outer(z, z))
 
     def predicts() -> None:
@@ -582,17 +592,31 @@ def _time_filter_calls(f: AttitudeFilter, sun_ned: NDArray, n: int, repeat: int,
 
     def suns() -> None:
         for _ in range(n):
-            z, cov = sun_measurement()
+            z, cov = sun_measurement(f.q_nb)
             f.update_sun(z, sun_ned, cov, clock[0])
 
     def sun_measurements() -> None:
         for _ in range(n):
-            sun_measurement()
+            sun_measurement(f.q_nb)
 
     per = {label: best_time(fn, repeat) / n * 1e6
            for label, fn in (("predict", predicts), ("update_gravity", gravities), ("update_sun", suns),
                              ("sun_measurement", sun_measurements))}
     per["update_sun"] = max(per["update_sun"] - per.pop("sun_measurement"), 0.0)
+    best = np.inf
+    for k in range(max(1, repeat) + 1):  # the first run warms up
+        w = gyro - f.gyro_bias
+        steps = np.arange(1, n + 1)[:, None] * dt
+        q_ahead = multiply(f.q_nb, from_rotvec(w * steps))
+        meas = [sun_measurement(q) for q in q_ahead]
+        t0 = time.perf_counter()
+        for z, cov in meas:
+            clock[0] += dt
+            f.predict(gyro, clock[0])
+            f.update_sun(z, sun_ned, cov, clock[0])
+        if k > 0:
+            best = min(best, time.perf_counter() - t0)
+    per["step"] = best / n * 1e6
     return per
 
 
@@ -673,9 +697,10 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
         rows.append(_rmse_row(head, r))
         rows.append((f"{head}: sun fixes, horizon fixes of frames; sun vector error median",
                      f"{r['sun_fixes']}, {r['horizon_fixes']} of {r['frames']}; {r['sun_error_median_deg']:.3f} deg"))
-    for r in bench_filter_speed(repeat=max(1, repeat)):
+    for r in bench_filter_speed(repeat=max(7, repeat)):
         rows.append((f"filter {r['kind']}: predict / update_gravity / update_sun",
                      f"{r['predict_us']:.0f} / {r['update_gravity_us']:.0f} / {r['update_sun_us']:.0f} us"))
+        rows.append((f"filter {r['kind']}: predict + update_sun, alternating (a step)", f"{r['step_us']:.0f} us"))
         rows.append((f"filter {r['kind']}: CPU share, 400 Hz IMU + 50 Hz gravity + 30 Hz camera",
                      f"{100 * r['cpu_share']:.1f} % of one core"))
     return rows

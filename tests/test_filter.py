@@ -318,8 +318,10 @@ def test_predict_before_init_backwards_time_and_bad_inputs():
         f.predict([0, 0, 0], float("nan"))
     with pytest.raises(PolnavError):
         f.update_sun([0, 0, 1], [0, 0, 1], np.eye(2), 1.0)
-    with pytest.raises(PolnavError):
-        f.update_sun([0, 0, np.inf], [0, 0, 1], np.eye(3), 1.0)
+    for sun_body, sun_ned in (([0, 0, np.inf], [0, 0, 1]), ("abc", [0, 0, 1]), ([0, 0, 1], [0, 0]),
+                              ([0, 0, 1], [0, 0, 0])):
+        with pytest.raises(PolnavError):
+            f.update_sun(sun_body, sun_ned, np.eye(3), 1.0)
     with pytest.raises(PolnavError):
         f.update_heading(0.0, -1.0, 1.0)
     with pytest.raises(PolnavError):

@@ -41,7 +41,9 @@ Behaviour (all counted in :attr:`AttitudeFilter.health`):
   ``dR_k = Exp((omega_k - b_hat) dt_k)`` the body rotation of a propagation step and ``a_k`` the
   samples (body specific force), ``abar <- dR_k.T abar`` at every step and, at a sample,
   ``W <- c W + (1 - c)``, ``abar <- abar + (1 - c)/W (a_k - abar)`` with ``c = exp(-dt/tau)``
-  (an exponential average normalized by its weight ``W``, so it starts as a plain mean). So
+  (an exponential average normalized by its weight ``W``, so it starts as a plain mean); the
+  turns are applied lazily, the product of the steps' ``dR_k`` since the last sample at the next
+  one (the same average; the predict only multiplies a quaternion). So
   ``abar(t) = sum_k w_k R_bt_bk a_k`` with ``R_bt_bk`` the gyro-integrated rotation from the
   body at ``t_k`` to the body at ``t``. In NED with the filter's attitude,
   ``a_ned_avg = R_hat(t) abar(t) = sum_k w_k R_hat(t) R_bt_bk a_k``: this is the average of the
@@ -72,7 +74,8 @@ Behaviour (all counted in :attr:`AttitudeFilter.health`):
     a bias along ``abar`` does not tilt it);
   - ``turn = atan(V |wbar| / g) / sqrt(1 + (|wbar| tau)^2)``: the coordinated-turn tilt of the
     block mode (``V = gravity_sigma_rad g / gravity_rate_tol``) at the *average* body rate
-    ``wbar`` (bias-corrected, averaged like ``abar`` in the gyro-turned frame, so it cancels for
+    ``wbar`` (bias-corrected, averaged like ``abar`` in the gyro-turned frame, with the mean
+    rate between accelerometer samples, ``Log(prod dR_k) / dt``, as the sample: it cancels for
     an oscillating hand-held motion and persists for a sustained turn), shrunk by the turning of
     the centripetal force over the average (an exponential average of a vector turning at ``w``
     is ``1/(1 + i w tau)`` of it).
@@ -150,9 +153,12 @@ from polnav.filter.models import (
 from polnav.filter.observation import Observation
 from polnav.filter.quaternion import (
     euler_zyx_s,
-    exp_s,
     from_euler_zyx,
     from_matrix,
+    inverse_matrix_s,
+    log_s,
+    matvec_s,
+    mul_s,
     normalize_s,
     rotate_inverse_s,
 )
@@ -161,6 +167,7 @@ from polnav.filter.ukf import UsqueUKF
 __all__ = ["AttitudeFilter", "run_filter", "triad"]
 
 DEG = math.pi / 180.0
+_Q_ID = (1.0, 0.0, 0.0, 0.0)
 #: the time constant (s) of the fast average whose spread about the slow one is the linear
 #: acceleration of the inertial gravity mode (faster sample-to-sample noise is treated as white)
 _GAV_FAST_S = 0.1
@@ -387,6 +394,8 @@ class AttitudeFilter:
         # inertial gravity mode: (W, abar (body, gyro-turned), s2, t_last_sample, t_next_fusion,
         # wbar, fast average, v2, ve (turn-term speed), vc (compensation airspeed))
         self._gav: tuple | None = None
+        #: the body rotation (quaternion, body then -> body now) since the average's last sample
+        self._gav_rot = _Q_ID
         h = self._health
         h.clear()
         h.update(
@@ -541,22 +550,10 @@ class AttitudeFilter:
             self.history.record_state(t, be.q, be.b, be.P)
 
     def _propagate(self, w: np.ndarray, t: float) -> None:
-        gav = self._gav
-        if gav is not None:
-            # abar <- dR.T abar with dR the step's body rotation (the backend's own increment)
-            dt = t - self._t
-            wx, wy, wz = w.tolist()
-            bx, by, bz = self._be.b.tolist()
-            wx, wy, wz = wx - bx, wy - by, wz - bz
-            dq = exp_s(wx * dt, wy * dt, wz * dt)
-            # the average body rate (same frame, same weights; bias-corrected)
-            c = math.exp(-dt / self.gravity_tau)
-            ux, uy, uz = rotate_inverse_s(dq, gav[5])
-            c1 = 1.0 - c
-            wb = (c * ux + c1 * wx, c * uy + c1 * wy, c * uz + c1 * wz)
-            self._gav = (gav[0], rotate_inverse_s(dq, gav[1]), gav[2], gav[3], gav[4], wb,
-                         rotate_inverse_s(dq, gav[6]), gav[7], gav[8], gav[9])
-        self._be.predict(w, t - self._t)
+        dq = self._be.predict(w, t - self._t)
+        if self._gav is not None:
+            # the body rotation since the average's last sample, applied to it at the next one
+            self._gav_rot = mul_s(self._gav_rot, dq)
         self._t = t
         self._last_gyro = w
         self._push_event(t, ("gyro", w))
@@ -564,7 +561,7 @@ class AttitudeFilter:
     def _push_event(self, t: float, ev) -> None:
         """Remember the state after ``ev`` at time ``t`` (for delayed observations)."""
         evs = self._events
-        evs.append((t, ev, self._be.get_state(), self._last_gyro, self._gav))
+        evs.append((t, ev, self._be.get_state(), self._last_gyro, self._gav, self._gav_rot))
         horizon = t - self.max_delay_s - 1e-9
         while len(evs) > 1 and evs[1][0] <= horizon:
             evs.popleft()
@@ -574,7 +571,7 @@ class AttitudeFilter:
         """Fuse a sun direction measured in body (FRD) against the ephemeris sun in NED.
         ``cov_body``: 3x3 covariance of the measured unit vector (rad^2 in its tangent plane; full
         or rank 2). ``t``: measurement time (``None``: now). Returns whether it was accepted."""
-        m = VectorModel(_vec3(sun_body, "sun_body"), _vec3(sun_ned, "sun_ned"), cov_body, name="sun")
+        m = VectorModel(sun_body, sun_ned, cov_body, name="sun")  # it checks its vectors and covariance
         return self._fuse("sun", m, t)
 
     def update_mag(self, mag_body, mag_ned, cov_body, t: float | None = None) -> bool:
@@ -732,6 +729,8 @@ class AttitudeFilter:
         if not self.initialized:
             tt = _time(t) if t is not None else (self._t_pre if self._t_pre is not None else 0.0)
             return self._try_init(kind, model, tt)
+        if t is None or (type(t) is float and self._t is not None and abs(t - self._t) <= 1e-9):
+            return self._fuse_now(kind, model)  # now: the common case, without _at_time's closure
         return self._at_time(kind, t, lambda: self._fuse_now(kind, model))
 
     def _at_time(self, kind: str, t, action) -> bool:
@@ -763,9 +762,8 @@ class AttitudeFilter:
         while i > 0 and evs[i][0] > t + 1e-9:
             i -= 1
         later = [evs.pop() for _ in range(len(evs) - 1 - i)][::-1]
-        t0, _, state, gyro, gav = evs[-1]
+        t0, _, state, gyro, self._gav, self._gav_rot = evs[-1]
         self._be.set_state(state)
-        self._gav = gav
         self._t = t0
         # the gyro sample that covers (t0, t1] is the next one
         # (at t0 itself the snapshot's own sample stays the latest rate)
@@ -778,7 +776,7 @@ class AttitudeFilter:
         accepted = action()
         self._replaying = True
         try:
-            for te, ev, _, _, _ in later:
+            for te, ev, *_ in later:
                 if ev is None:
                     continue
                 if ev[0] == "gyro":
@@ -817,9 +815,19 @@ class AttitudeFilter:
             fast, v2 = (ax, ay, az), 0.0
             ve, vc = ve_k, vc_k
         else:
-            W0, (mx, my, mz), s2, t_last, t_next, wb, fast, v2, ve, vc = gav
+            W0, m0, s2, t_last, t_next, wb, fast, v2, ve, vc = gav
             ds = max(t - t_last, 0.0)
             c = math.exp(-ds / tau)
+            # turn the averages into the body frame of now; the mean bias-corrected rate since
+            # the last sample joins the rate average
+            rot = normalize_s(self._gav_rot)
+            Rt = inverse_matrix_s(rot)
+            mx, my, mz = matvec_s(Rt, m0)
+            fast = matvec_s(Rt, fast)
+            ux, uy, uz = matvec_s(Rt, wb)
+            rx, ry, rz = log_s(rot)
+            k = (1.0 - c) / ds if ds > 0 else 0.0
+            wb = (c * ux + k * rx, c * uy + k * ry, c * uz + k * rz)
             W = c * W0 + (1.0 - c)
             k = (1.0 - c) / W
             # the fast average (vibration removed) and the raw spread about it
@@ -869,6 +877,7 @@ class AttitudeFilter:
                 self._last_down = (t, m.m)
                 accepted = self._fuse_now("gravity", m, record=False)
         self._gav = (W, (mx, my, mz), s2, t, t_next, wb, fast, v2, ve, vc)
+        self._gav_rot = _Q_ID
         self._push_event(t, ("acc", a, V))
         return accepted
 

@@ -13,6 +13,11 @@ from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
 __all__ = ["NominalState"]
 
+#: filterpy's error state between steps (read-only and shared: filterpy replaces ``x`` at every
+#: predict and update, never writes it in place)
+ZERO_ERROR = np.zeros(6)
+ZERO_ERROR.flags.writeable = False
+
 
 class NominalState:
     """Nominal ``q``, ``b`` and filterpy's ``kf`` (set by the subclass): state snapshots for
@@ -33,7 +38,7 @@ class NominalState:
         self.q = normalize_s(tuple(float(v) for v in q))
         self.b = np.array(b, dtype=np.float64)
         self.kf.P = np.array(P, dtype=np.float64)
-        self.kf.x = np.zeros(6)
+        self.kf.x = ZERO_ERROR
 
     # ``b`` and ``kf.P`` are never written in place (filterpy and the backends replace them with
     # new arrays at every predict / update / reset), so a snapshot shares them without copying.
@@ -42,7 +47,7 @@ class NominalState:
 
     def set_state(self, s) -> None:
         self.q, self.b, self.kf.P = s
-        self.kf.x = np.zeros(6)
+        self.kf.x = ZERO_ERROR
 
     def _save(self) -> None:
         """Remember the state before an update (:meth:`restore` undoes it)."""
@@ -52,13 +57,13 @@ class NominalState:
         """Undo the last update."""
         self.q, self.b, P = self._saved
         self.kf.P = P
-        self.kf.x = np.zeros(6)
+        self.kf.x = ZERO_ERROR
 
     def _inject(self) -> None:
         """Move the error ``kf.x`` into the nominal state and reset it to zero."""
-        x = self.kf.x
-        x0, x1, x2 = x.tolist()[:3]
+        x0, x1, x2, x3, x4, x5 = self.kf.x.tolist()
         if x0 != 0.0 or x1 != 0.0 or x2 != 0.0:
             self.q = normalize_s(mul_s(self.q, exp_s(x0, x1, x2)))
-        self.b = self.b + x[3:]
-        self.kf.x = np.zeros(6)
+        b0, b1, b2 = self.b.tolist()
+        self.b = np.array((b0 + x3, b1 + x4, b2 + x5))
+        self.kf.x = ZERO_ERROR

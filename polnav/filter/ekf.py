@@ -23,9 +23,9 @@ import math
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from polnav.filter.backend import NominalState
+from polnav.filter.backend import ZERO_ERROR, NominalState
 from polnav.filter.imu_noise import ImuNoise
-from polnav.filter.quaternion import exp_s, mul_s, normalize_s
+from polnav.filter.quaternion import exp_s, inverse_matrix_s, mul_s, normalize_s
 
 __all__ = ["ErrorStateEKF"]
 
@@ -33,6 +33,15 @@ __all__ = ["ErrorStateEKF"]
 _F_ROT = np.array((0, 1, 2, 6, 7, 8, 12, 13, 14))
 #: the flat indices of the attitude columns H[:, :3] of a 2x6 H
 _H2_ATT = np.array((0, 1, 2, 6, 7, 8))
+
+
+class _ErrorStateKF(ExtendedKalmanFilter):
+    """filterpy's EKF on the error state, which is zero between steps (the error is injected into
+    the nominal state after every update): ``F x`` is zero, so ``predict_x`` (filterpy's hook for
+    a state propagation of one's own) has nothing to do and ``predict`` only moves ``P``."""
+
+    def predict_x(self, u=0) -> None:
+        pass
 
 
 class ErrorStateEKF(NominalState):
@@ -46,8 +55,8 @@ class ErrorStateEKF(NominalState):
     def __init__(self, noise: ImuNoise) -> None:
         super().__init__()
         self.noise = noise
-        self.kf = ExtendedKalmanFilter(dim_x=6, dim_z=2)
-        self.kf.x = np.zeros(6)
+        self.kf = _ErrorStateKF(dim_x=6, dim_z=2)
+        self.kf.x = ZERO_ERROR
         self._F = np.eye(6)
         self._F_flat = self._F.reshape(-1)  # a view
         self._F_dt = 0.0  # the dt of F's bias block (-dt I)
@@ -56,8 +65,9 @@ class ErrorStateEKF(NominalState):
         self._H2_flat = self._H[2].reshape(-1)  # a view
 
     # -- propagation ------------------------------------------------------------------------
-    def predict(self, omega, dt: float) -> None:
-        """Propagate by ``dt`` seconds at the measured body rate ``omega`` (rad/s), held constant."""
+    def predict(self, omega, dt: float):
+        """Propagate by ``dt`` seconds at the measured body rate ``omega`` (rad/s), held constant.
+        Returns the step's body rotation ``Exp(w dt)`` (a quaternion tuple)."""
         ox, oy, oz = omega.tolist() if type(omega) is np.ndarray else (float(v) for v in omega)
         bx, by, bz = self.b.tolist()
         wx = (ox - bx) * dt
@@ -65,22 +75,17 @@ class ErrorStateEKF(NominalState):
         wz = (oz - bz) * dt
         dq = exp_s(wx, wy, wz)
         self.q = normalize_s(mul_s(self.q, dq))
-        # Exp(-w dt) as a matrix = R(dq).T
-        w, x, y, z = dq
         F = self._F
-        self._F_flat.put(_F_ROT, (
-            1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y),
-            2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x),
-            2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y),
-        ))
+        self._F_flat.put(_F_ROT, inverse_matrix_s(dq))  # Exp(-w dt) as a matrix
         if dt != self._F_dt:
             F[0, 3] = F[1, 4] = F[2, 5] = -dt
             self._F_dt = dt
         kf = self.kf
         kf.F = F
         kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(wx * wx + wy * wy + wz * wz) / dt)
-        # filterpy: x = F x (x is zero between steps), P = F P F.T + Q
+        # filterpy: P = F P F.T + Q (x stays zero)
         kf.predict()
+        return dq
 
     # -- update -----------------------------------------------------------------------------
     def update(self, model):

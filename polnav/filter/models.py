@@ -78,7 +78,10 @@ def tangent_basis(m) -> NDArray[np.float64]:
 def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
     """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``."""
     if type(v) is not np.ndarray or v.dtype != np.float64:
-        v = np.asarray(v, dtype=np.float64)
+        try:
+            v = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise PolnavError(f"{model}: {what} must be a 3-vector of numbers, got {v!r}") from None
     if v.shape != (3,):
         raise PolnavError(f"{model}: {what} must be a 3-vector, got shape {v.shape}")
     x, y, z = v.tolist()

@@ -247,6 +247,22 @@ def rotate_inverse_s(q, v):
     )
 
 
+def inverse_matrix_s(q):
+    """``R(q).T`` of a unit quaternion tuple, row-major, as a 9-tuple of floats."""
+    w, x, y, z = q
+    return (
+        1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y),
+        2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x),
+        2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y),
+    )
+
+
+def matvec_s(M, v):
+    """``M @ v`` for a row-major 9-tuple ``M`` and a 3-sequence ``v``, as a tuple."""
+    vx, vy, vz = v
+    return (M[0] * vx + M[1] * vy + M[2] * vz, M[3] * vx + M[4] * vy + M[5] * vz, M[6] * vx + M[7] * vy + M[8] * vz)
+
+
 def euler_zyx_s(q):
     """``(roll, pitch, yaw)`` of a quaternion tuple (same as :func:`to_euler_zyx`)."""
     w, x, y, z = q

@@ -32,7 +32,6 @@ import math
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
-from scipy.linalg import cholesky
 
 from polnav.filter.backend import NominalState
 from polnav.filter.imu_noise import ImuNoise
@@ -75,7 +74,7 @@ def robust_sqrt(A):
     its positive definiteness to rounding, the symmetric part with its eigenvalues clipped at a
     tiny floor instead (never an exception in the middle of a flight)."""
     try:
-        return cholesky(A)
+        return np.linalg.cholesky(A).T  # numpy's: half the call overhead of scipy's
     except np.linalg.LinAlgError:
         w, V = np.linalg.eigh(0.5 * (A + A.T))
         w = np.maximum(w, 1e-18 * max(1.0, float(np.max(np.abs(w)))))
@@ -132,8 +131,39 @@ def _vector_sigmas(model, q, dth):
     return z, hs
 
 
+class _Points(MerweScaledSigmaPoints):
+    """filterpy's Merwe scaled sigma points and weights, the points drawn in one vectorized
+    step: the rows ``x``, ``x + U[k]``, ``x - U[k]`` (``U.T U = (lambda + n) P``), as filterpy's
+    loop with its default ``subtract`` gives them."""
+
+    def sigma_points(self, x, P):
+        x = np.asarray(x, dtype=np.float64)
+        n = self.n
+        U = self.sqrt((self.alpha**2 * (n + self.kappa)) * np.asarray(P, dtype=np.float64))  # lambda + n
+        return np.concatenate((x[None, :], x + U, x - U))
+
+
 class _Ukf(UnscentedKalmanFilter):
-    """filterpy's UKF with the cross covariance computed in one vectorized step."""
+    """filterpy's UKF with the cross covariance computed in one vectorized step, and a predict
+    that leaves out filterpy's closing redraw of the sigma points from the prior: the backend
+    injects the predicted error into the nominal state right after, and :meth:`UsqueUKF.update`
+    draws its points around the zero error then, so the redrawn ones would never be used (the
+    redraw is a Cholesky factorization, a sixth of the predict's time); and the process model
+    run over the points with one array built for all of them."""
+
+    def compute_process_sigmas(self, dt, fx=None, **fx_args) -> None:
+        """filterpy's, with ``fx`` given each sigma point as a list of floats and returning a
+        sequence (one array built for all the points, not one per point)."""
+        fx = self.fx if fx is None else fx
+        sigmas = self.points_fn.sigma_points(self.x, self.P)
+        self.sigmas_f = np.array([fx(s, dt, **fx_args) for s in sigmas.tolist()])
+
+    def predict(self, dt=None, UT=None, fx=None, **fx_args) -> None:
+        self.compute_process_sigmas(self._dt if dt is None else dt, fx, **fx_args)
+        self.x, self.P = (UT or _unscented_transform)(self.sigmas_f, self.Wm, self.Wc, self.Q,
+                                                      self.x_mean, self.residual_x)
+        self.x_prior = np.copy(self.x)
+        self.P_prior = np.copy(self.P)
 
     def cross_variance(self, x, z, sigmas_f, sigmas_h):
         dx = self.residual_x(sigmas_f, x)
@@ -149,7 +179,7 @@ class UsqueUKF(NominalState):
     def __init__(self, noise: ImuNoise, alpha: float = 0.5, beta: float = 2.0, kappa: float = 0.0) -> None:
         super().__init__()
         self.noise = noise
-        self.points = MerweScaledSigmaPoints(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=robust_sqrt)
+        self.points = _Points(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=robust_sqrt)
         self.kf = _Ukf(
             dim_x=6,
             dim_z=2,
@@ -170,15 +200,17 @@ class UsqueUKF(NominalState):
     # -- propagation ------------------------------------------------------------------------
     def _fx(self, s, dt):
         wx, wy, wz = self._w
-        ax, ay, az, dbx, dby, dbz = s.tolist()
+        ax, ay, az, dbx, dby, dbz = s
         dq = mul_s(
             mul_s(self._dq_conj, exp_s(ax, ay, az)),
             exp_s((wx - dbx) * dt, (wy - dby) * dt, (wz - dbz) * dt),
         )
         t = log_s(dq)
-        return np.array((t[0], t[1], t[2], dbx, dby, dbz))
+        return (t[0], t[1], t[2], dbx, dby, dbz)
 
-    def predict(self, omega, dt: float) -> None:
+    def predict(self, omega, dt: float):
+        """Propagate by ``dt`` at the measured rate ``omega``; returns the step's body rotation
+        ``Exp(w dt)`` (a quaternion tuple)."""
         b = self.b
         w = (float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2])
         self._w = w
@@ -189,6 +221,7 @@ class UsqueUKF(NominalState):
         kf.predict(dt=dt, UT=_unscented_transform)
         self.q = normalize_s(mul_s(self.q, dq))
         self._inject()
+        return dq
 
     # -- update -----------------------------------------------------------------------------
     def update(self, model):
