@@ -101,7 +101,9 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
         print(f"[{k + 1}/{len(times)}] {paths[0]}  roll {shot.roll_deg:5.1f}  pitch {shot.pitch_deg:5.1f}  "
               f"yaw {shot.yaw_deg:6.1f} deg  {compass}", file=sys.stderr)
 
-    hist = run_filter(flight.t, flight.gyro_meas, flight.acc_meas, observations, kind=kind)
+    # the filter configured for the flight's IMU (its noise preset), as a user would
+    hist = run_filter(flight.t, flight.gyro_meas, flight.acc_meas, observations, kind=kind,
+                      imu=flight.imu.filter_preset or None)
     q_true = flight.q_at(hist.t)
     e_true = np.rad2deg(np.column_stack(quat.to_euler_zyx(q_true)))
     err = _wrap_deg(hist.euler_deg - e_true)
@@ -133,7 +135,7 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
               f"single-frame heading (horizon roll/pitch) on {len(heads)}, median error "
               f"{np.median(heads) if heads else float('nan'):.3f} deg")
     f = summary["filter"]
-    print(f"filter ({kind}, IMU {flight.imu.name} at {DEMO_IMU_RATE_HZ:g} Hz, camera {DEMO_CAMERA_RATE_HZ:g} Hz, "
+    print(f"filter ({kind}, IMU {flight.imu.name} (preset {flight.imu.filter_preset!r}) at {DEMO_IMU_RATE_HZ:g} Hz, camera {DEMO_CAMERA_RATE_HZ:g} Hz, "
           f"{DEMO_LATENCY_S * 1e3:.0f} ms latency): after {settle:g} s heading RMSE {f['heading_rmse_deg']:.3f} deg, "
           f"roll {f['roll_rmse_deg']:.3f}, pitch {f['pitch_rmse_deg']:.3f}; sun fixes accepted {f['sun_accepted']}, "
           f"rejected {f['sun_rejected']}")

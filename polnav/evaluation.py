@@ -310,8 +310,9 @@ def _map(fn, jobs: list, workers: int, what: str) -> list:
 #: The residual accelerometer offset after an autopilot's accelerometer calibration (assumed;
 #: the ICM-42688-P's datasheet zero-g offset, which the default flights draw, is +-20 mg).
 CALIBRATED_ACCEL_MG = 3.0
-#: Flights of the full-path case (rendered frames through the compass): 30 frames each.
+#: Flights of the full-path case (rendered frames through the compass) and their camera rate.
 RENDERED_FLIGHTS = 6
+RENDERED_CAMERA_HZ = 10.0
 #: The horizon roll/pitch sigma of the compass (polnav.compass.horizon's reported sigma floor).
 HORIZON_SIGMA_DEG = 0.25
 #: Default flight length and IMU rate of the Monte Carlo, chosen for the time budget: the whole
@@ -345,18 +346,28 @@ def _sun_obs_for_flight(flight: Flight, rate_hz: float, sigma_deg: float | None,
     return list(res), np.asarray(res.outlier, dtype=bool)
 
 
-def _obs_status(hist: FilterHistory, obs: Sequence[Observation]) -> NDArray[np.int8]:
-    """Per sun observation: 1 accepted, 0 rejected by the gate, -1 no innovation recorded (used
-    to initialize the filter, or rejected unfused as too old or from the future), matched to
-    the history's sun innovations by measurement time (``innov_t`` is the observation's ``t``:
-    a delayed observation is fused at its own time)."""
-    inn = hist.innovations("sun")
+def _obs_status(hist: FilterHistory, obs: Sequence[Observation], kind: str = "sun") -> NDArray[np.int8]:
+    """Per observation (all of ``kind``): 1 accepted, 0 rejected by the gate, -1 no innovation
+    recorded (used to initialize the filter, or rejected unfused as too old or from the future),
+    matched to the history's innovations of that kind by measurement time (``innov_t`` is the
+    observation's ``t``: a delayed observation is fused at its own time)."""
+    inn = hist.innovations(kind)
     order = np.argsort(inn["innov_t"], kind="stable")
     it, acc = inn["innov_t"][order], inn["accepted"][order]
     ot = np.array([o.t for o in obs], dtype=np.float64)
     lo, hi = np.searchsorted(it, ot - 1e-9), np.searchsorted(it, ot + 1e-9)
     n_acc = np.concatenate([[0], np.cumsum(acc)])
     return np.where(hi > lo, (n_acc[hi] > n_acc[lo]).astype(np.int8), np.int8(-1)).astype(np.int8)
+
+
+def _filter_kwargs_for(fl: Flight, filter_kwargs: dict | None) -> dict[str, Any]:
+    """The filter's keyword arguments for a flight: ``imu`` defaults to the noise preset of the
+    flight's IMU (the filter configured for its part, as a user would); ``imu=None`` gives
+    :class:`AttitudeFilter`'s own defaults."""
+    fkw = dict(filter_kwargs or {})
+    if "imu" not in fkw and fl.imu.filter_preset:
+        fkw["imu"] = fl.imu.filter_preset
+    return fkw
 
 
 def _flight_job(args: tuple) -> dict[str, Any]:
@@ -368,10 +379,13 @@ def _flight_job(args: tuple) -> dict[str, Any]:
     t = np.asarray(fl.t, dtype=np.float64)
     q_true = fl.q_at(t)
     obs, outliers = _sun_obs_for_flight(fl, sun_rate_hz, sun_sigma_deg, seed + 7919, outlier_fraction, latency_s)
-    horizon = ([] if horizon_sigma_deg is None else
-               list(roll_pitch_observations(fl, sun_rate_hz, horizon_sigma_deg, seed=seed + 104729, latency_s=latency_s)))
+    horizon, h_outliers = [], np.zeros(0, dtype=bool)
+    if horizon_sigma_deg is not None:
+        res = roll_pitch_observations(fl, sun_rate_hz, horizon_sigma_deg, seed=seed + 104729,
+                                      outlier_fraction=outlier_fraction, latency_s=latency_s)
+        horizon, h_outliers = list(res), np.asarray(res.outlier, dtype=bool)
     t0 = time.perf_counter()
-    fkw = dict(filter_kwargs or {})
+    fkw = _filter_kwargs_for(fl, filter_kwargs)
     if airspeed:
         fkw["airspeed_m_s"] = fl.speed_m_s
     hist = run_filter(t, fl.gyro_meas, fl.acc_meas, obs + horizon, kind=kind, **fkw)
@@ -391,13 +405,16 @@ def _flight_job(args: tuple) -> dict[str, Any]:
     nees = np.full(len(sel), np.nan)
     nees[ok] = np.einsum("ni,ni->n", e[ok], np.linalg.solve(Pa[ok], e[ok][..., None])[..., 0])
     status = _obs_status(hist, obs)
+    if horizon:
+        status = np.concatenate([status, _obs_status(hist, horizon, "roll_pitch")])
+        outliers = np.concatenate([outliers, h_outliers])
     rejected = status == 0
     return {
         "seed": seed, "kind": kind, "case": case, "wall_s": wall, "n_steps": len(t),
         "mse_roll": mse(err_rpy[0]), "mse_pitch": mse(err_rpy[1]), "mse_heading": mse(err_rpy[2]),
         "mse_total": mse(tot),
         "final_error_deg": float(np.rad2deg(tot[-1])) if np.isfinite(tot[-1]) else np.inf,
-        "nees": nees, "n_obs": len(obs), "n_corrupted": int(outliers.sum()),
+        "nees": nees, "n_obs": len(obs) + len(horizon), "n_corrupted": int(outliers.sum()),
         "n_rejected": int(rejected.sum()),
         "n_rejected_corrupted": int((rejected & outliers).sum()),
         "n_rejected_clean": int((rejected & ~outliers).sum()),
@@ -417,14 +434,16 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
                      horizon_sigma_deg: float | None = None) -> list[dict[str, Any]]:
     """Monte Carlo over ``n_flights`` simulated flights (:func:`polnav.flightsim.simulate_flight`,
     ``duration_s`` at ``imu_rate_hz``, seeds ``seed .. seed + n_flights - 1``, the same flights in
-    every case and for every kind), for each case of ``cases`` (name, fraction of corrupted sun
-    observations, latency in s). Sun observations: :func:`polnav.flightsim.sun_observations`
+    every case and for every kind), for each case of ``cases`` (name, fraction of corrupted
+    camera observations, sun and horizon alike, latency in s of both). Sun observations: :func:`polnav.flightsim.sun_observations`
     (ephemeris sun, ``sun_sigma_deg`` per tangent axis, default flightsim's compass sigma) at
     ``sun_rate_hz``; the filter gets the accelerometer too, and with ``airspeed`` the flight's
     (true, constant) airspeed ``speed_m_s`` for the centripetal compensation of the gravity
     direction (``run_filter(airspeed_m_s=)``); with ``horizon_sigma_deg`` the compass' horizon
     roll/pitch too (:func:`polnav.flightsim.roll_pitch_observations`, at the camera rate, that
-    sigma each).
+    sigma each; what the compass gives with a clear sky and the horizon in view). The filter is configured with the noise preset of the flight's IMU
+    (``ImuSpec.filter_preset``) unless ``filter_kwargs`` names an ``imu`` (``None``: the
+    defaults).
 
     Metrics per (kind, case), over the samples after ``settle_s``: heading (yaw), roll and pitch
     RMSE pooled over all flights (deg); NEES of the 3-dof attitude error against the attitude
@@ -434,7 +453,7 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
     consistent) and the median (2.37; robust to a few diverged flights),
     plus the Monte Carlo ANEES (NEES averaged over the flights at each time) inside its 95 %
     band; divergences (final total error > ``divergence_deg``); rejected vs corrupted
-    observations (matched to the history's sun innovations), realignments (the filter's
+    observations (matched to the history's sun and roll/pitch innovations), realignments (the filter's
     ``health``); and for the latency case the RMSE ratio to the clear case.
     Returns one dict per (kind, case).
     """
@@ -498,7 +517,8 @@ def _rendered_flight_job(args: tuple) -> list[dict[str, Any]]:
     q_true = fl.q_at(t)
     out = []
     for kind in kinds:
-        hist = run_filter(t, fl.gyro_meas, fl.acc_meas, list(obs) + obs.horizon, kind=kind)
+        hist = run_filter(t, fl.gyro_meas, fl.acc_meas, list(obs) + obs.horizon, kind=kind,
+                          **_filter_kwargs_for(fl, None))
         q = _on_grid(hist.t, hist.q_nb, t)
         err = wrap_angle(np.stack(to_euler_zyx(q)) - np.stack(to_euler_zyx(q_true)))
         m = (t >= settle_s) & np.isfinite(q).all(axis=1)
@@ -659,7 +679,9 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
         if has_vqf:
             rows.append(("filter BROAD vqf 6D heading", VQF_6D_HEADING_NOTE))
     nf = int(os.environ.get("POLNAV_BENCH_FLIGHTS", "100")) if n_flights is None else n_flights
-    for r in evaluate_flights(nf, workers=workers):
+    # the camera's observations with a clear sky: the sun vector and the horizon's roll/pitch,
+    # each at the compass' reported sigma
+    for r in evaluate_flights(nf, workers=workers, horizon_sigma_deg=HORIZON_SIGMA_DEG):
         head = _flights_head(r)
         rows.append(_rmse_row(head, r))
         rows.append((f"{head}: NEES mean (3 ideal) / median (2.37), in 95 % band, ANEES in band",
@@ -674,26 +696,29 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
             rows.append((f"{head}: RMSE ratio vs no latency: heading, total (pooled); total (median per flight)",
                          (f"{r['heading_rmse_ratio_vs_no_latency']:.2f}, {r['total_rmse_ratio_vs_no_latency']:.2f}; "
                          f"{r['total_rmse_ratio_vs_no_latency_median']:.2f}")))
-    # the same flights again: after an accelerometer calibration (the tilt an offset leaves maps
-    # into heading through the sun, about tan(sun elevation) times it); with the airspeed for the
-    # centripetal compensation of gravity (a fixed-wing's pitot; block gravity, where it pays, see
-    # polnav.filter.attitude); with the compass' horizon roll/pitch beside the sun (its reported
-    # sigma, HORIZON_SIGMA_DEG)
+    # the same flights again: with the filter's defaults (AttitudeFilter(), not configured for
+    # the IMU); with no horizon in view (the sun alone beside the accelerometer: the tilt
+    # gravity leaves maps into heading through the sun, about tan(sun elevation) times it),
+    # also after an accelerometer calibration and with the airspeed for the centripetal
+    # compensation of gravity (a fixed-wing's pitot; block gravity, where it pays, see
+    # polnav.filter.attitude)
     from polnav.flightsim import GRAVITY_M_S2, ICM42688P
 
     imu = replace(ICM42688P, accel_turn_on_bias=CALIBRATED_ACCEL_MG * 1e-3 * GRAVITY_M_S2)
-    extra = ((f"clear, accelerometer offset {CALIBRATED_ACCEL_MG:g} mg", {"flight_kwargs": {"imu": imu}}),
-             ("clear, airspeed-compensated gravity (gravity_mode=block)",
-              {"airspeed": True, "filter_kwargs": {"gravity_mode": "block"}}),
-             (f"clear, sun + horizon roll/pitch ({HORIZON_SIGMA_DEG:g} deg)", {"horizon_sigma_deg": HORIZON_SIGMA_DEG}))
+    extra = (("clear, AttitudeFilter() defaults", {"filter_kwargs": {"imu": None},
+                                                   "horizon_sigma_deg": HORIZON_SIGMA_DEG}),
+             ("sun only (no horizon in view)", {}),
+             (f"sun only, accelerometer offset {CALIBRATED_ACCEL_MG:g} mg", {"flight_kwargs": {"imu": imu}}),
+             ("sun only, airspeed-compensated gravity (gravity_mode=block)",
+              {"airspeed": True, "filter_kwargs": {"gravity_mode": "block"}}))
     for case, kw in extra:
         for r in evaluate_flights(nf, workers=workers, cases=((case, 0.0, 0.0),), **kw):
             head = _flights_head(r)
             rows.append(_rmse_row(head, r))
             rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
-    for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers):
+    for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers, camera_rate_hz=RENDERED_CAMERA_HZ):
         head = (f"filter full path {r['kind']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, rendered 612x512 "
-                f"frames at 2 Hz through the compass, sun + horizon)")
+                f"frames at {RENDERED_CAMERA_HZ:g} Hz through the compass, sun + horizon)")
         rows.append(_rmse_row(head, r))
         rows.append((f"{head}: sun fixes, horizon fixes of frames; sun vector error median",
                      f"{r['sun_fixes']}, {r['horizon_fixes']} of {r['frames']}; {r['sun_error_median_deg']:.3f} deg"))

@@ -108,6 +108,10 @@ class ImuSpec:
       zero-g offset tolerance), drawn once per flight;
     * bias random walk ``*_bias_rw`` (per sqrt(s)): ``b[k+1] = b[k] + rw sqrt(dt) n``.
       Datasheets do not give it; the figures are assumptions typical of the part class;
+    * gyro sensitivity error: ``omega_meas = (I + S) omega + ...`` with the scale-factor errors
+      ``S_ii`` uniform in ``[-gyro_scale_error, +gyro_scale_error]`` and the cross-axis terms
+      ``S_ij`` (i != j) uniform in ``[-gyro_cross_axis, +gyro_cross_axis]``, drawn once per
+      flight (the datasheet's sensitivity tolerance and cross-axis sensitivity);
     * ``*_range``: full scale, samples are clipped to it.
     """
 
@@ -120,16 +124,23 @@ class ImuSpec:
     accel_bias_rw: float           # m/s^2/sqrt(s)
     gyro_range: float              # rad/s
     accel_range: float             # m/s^2
+    gyro_scale_error: float = 0.0  # fraction, half-range per axis
+    gyro_cross_axis: float = 0.0   # fraction, half-range per off-diagonal term
     source: str = ""
+    #: the attitude filter's noise preset for this part (:data:`polnav.filter.imu_noise.IMU_PRESETS`)
+    filter_preset: str = ""
 
     def __post_init__(self) -> None:
         for name in ("gyro_noise_density", "accel_noise_density", "gyro_turn_on_bias", "accel_turn_on_bias",
-                     "gyro_bias_rw", "accel_bias_rw", "gyro_range", "accel_range"):
+                     "gyro_bias_rw", "accel_bias_rw", "gyro_range", "accel_range", "gyro_scale_error",
+                     "gyro_cross_axis"):
             v = getattr(self, name)
             if not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v) or v < 0:
                 raise PolnavError(f"ImuSpec.{name} must be a finite number >= 0, got {v!r}")
         if self.gyro_range <= 0 or self.accel_range <= 0:
             raise PolnavError("ImuSpec ranges must be > 0")
+        if self.gyro_scale_error >= 0.5 or self.gyro_cross_axis >= 0.5:
+            raise PolnavError("ImuSpec gyro_scale_error and gyro_cross_axis are fractions below 0.5")
 
     def gyro_sigma(self, rate_hz: float) -> float:
         """Per-sample gyro white-noise standard deviation at ``rate_hz`` (rad/s)."""
@@ -140,15 +151,18 @@ class ImuSpec:
         return self.accel_noise_density * float(np.sqrt(rate_hz))
 
     def ideal(self) -> ImuSpec:
-        """The same part with no noise and no bias (truth through the sensor's ranges)."""
+        """The same part with no noise, no bias and no sensitivity error (truth through the
+        sensor's ranges)."""
         return replace(self, name=self.name + " (ideal)", gyro_noise_density=0.0, accel_noise_density=0.0,
-                       gyro_turn_on_bias=0.0, accel_turn_on_bias=0.0, gyro_bias_rw=0.0, accel_bias_rw=0.0)
+                       gyro_turn_on_bias=0.0, accel_turn_on_bias=0.0, gyro_bias_rw=0.0, accel_bias_rw=0.0,
+                       gyro_scale_error=0.0, gyro_cross_axis=0.0)
 
     def summary(self) -> str:
         return (f"{self.name}: gyro {self.gyro_noise_density / _DEG:.4f} deg/s/sqrt(Hz), turn-on bias "
                 f"+-{self.gyro_turn_on_bias / _DEG:.2f} deg/s, bias RW {self.gyro_bias_rw / _DEG:.1e} deg/s/sqrt(s); "
                 f"accel {self.accel_noise_density / _UG:.0f} ug/sqrt(Hz), turn-on bias "
-                f"+-{self.accel_turn_on_bias / _MG:.0f} mg, bias RW {self.accel_bias_rw:.1e} m/s^2/sqrt(s)")
+                f"+-{self.accel_turn_on_bias / _MG:.0f} mg, bias RW {self.accel_bias_rw:.1e} m/s^2/sqrt(s); "
+                f"gyro sensitivity +-{100 * self.gyro_scale_error:g} %, cross-axis +-{100 * self.gyro_cross_axis:g} %")
 
 
 #: The noise densities are the filter's datasheet presets (:data:`polnav.filter.imu_noise.IMU_PRESETS`),
@@ -159,15 +173,19 @@ class ImuSpec:
 #: (board level), full scale +-2000 deg/s; accelerometer noise spectral density 70 ug/sqrt(Hz)
 #: (low-noise mode), zero-g offset +-20 mg (board level), full scale +-16 g. The bias random
 #: walks (gyro 3e-5 rad/s/sqrt(s) ~ 0.0017 deg/s/sqrt(s); accel 1e-4 m/s^2/sqrt(s)) are not in
-#: the datasheet: assumed, typical of consumer MEMS over a minute.
+#: the datasheet: assumed, typical of consumer MEMS over a minute. Gyro sensitivity: scale factor
+#: +-0.5 %, cross-axis +-1 % (assumed: the range of the class's datasheets, before the autopilot's
+#: calibration; the tables were not at hand to quote).
 ICM42688P = ImuSpec(
     name="ICM-42688-P",
     gyro_noise_density=IMU_NOISE["icm-42688-p"].gyro_noise, accel_noise_density=IMU_NOISE["icm-42688-p"].acc_noise,
     gyro_turn_on_bias=0.5 * _DEG, accel_turn_on_bias=20.0 * _MG,
     gyro_bias_rw=3e-5, accel_bias_rw=1e-4,
     gyro_range=2000.0 * _DEG, accel_range=16.0 * GRAVITY_M_S2,
+    gyro_scale_error=0.005, gyro_cross_axis=0.01,
     source="TDK InvenSense ICM-42688-P datasheet DS-000347: gyro 0.0028 dps/rtHz, ZRO +-0.5 dps; "
-           "accel 70 ug/rtHz, zero-g +-20 mg; bias random walks assumed",
+           "accel 70 ug/rtHz, zero-g +-20 mg; bias random walks and sensitivity +-0.5 % / cross-axis +-1 % assumed",
+    filter_preset="icm-42688-p",
 )
 
 #: Bosch Sensortec BMI088 (datasheet BST-BMI088-DS001, rev 1.3 / 1.4, table of gyroscope and
@@ -175,15 +193,18 @@ ICM42688P = ImuSpec(
 #: +-1 deg/s, full scale +-2000 deg/s; accelerometer noise density 175 ug/sqrt(Hz) (the figure
 #: used here, as recalled from the datasheet's typical value; the stored copies consulted did not
 #: show the table), zero-g offset +-20 mg, full scale +-24 g. Bias random walks assumed
-#: (gyro 5e-5 rad/s/sqrt(s), accel 2e-4 m/s^2/sqrt(s)).
+#: (gyro 5e-5 rad/s/sqrt(s), accel 2e-4 m/s^2/sqrt(s)); gyro sensitivity +-1 %, cross-axis +-1 %
+#: (assumed, as for the ICM-42688-P).
 BMI088 = ImuSpec(
     name="BMI088",
     gyro_noise_density=IMU_NOISE["bmi088"].gyro_noise, accel_noise_density=IMU_NOISE["bmi088"].acc_noise,
     gyro_turn_on_bias=1.0 * _DEG, accel_turn_on_bias=20.0 * _MG,
     gyro_bias_rw=5e-5, accel_bias_rw=2e-4,
     gyro_range=2000.0 * _DEG, accel_range=24.0 * GRAVITY_M_S2,
+    gyro_scale_error=0.01, gyro_cross_axis=0.01,
     source="Bosch BMI088 datasheet BST-BMI088-DS001: gyro 0.014 dps/rtHz, ZRO +-1 dps; "
-           "accel 175 ug/rtHz, zero-g +-20 mg; bias random walks assumed",
+           "accel 175 ug/rtHz, zero-g +-20 mg; bias random walks and sensitivity +-1 % / cross-axis +-1 % assumed",
+    filter_preset="bmi088",
 )
 
 IMU_PRESETS: dict[str, ImuSpec] = {"icm42688p": ICM42688P, "bmi088": BMI088}
@@ -217,8 +238,9 @@ class Flight:
     m/s^2 the rigid-body specific force ``R_nb^T (a_ned - g_ned)`` at ``t[k]``;
     ``vibration_body`` (n, 3) m/s^2 the airframe vibration the accelerometer also feels;
     ``vel_ned``, ``pos_ned``, ``acc_ned`` (n, 3) (position from the start point, m).
-    IMU: ``gyro_meas`` (n, 3) rad/s, ``acc_meas`` (n, 3) m/s^2, and their true biases
-    ``gyro_bias_true``, ``acc_bias_true`` (n, 3).
+    IMU: ``gyro_meas`` (n, 3) rad/s, ``acc_meas`` (n, 3) m/s^2, their true biases
+    ``gyro_bias_true``, ``acc_bias_true`` (n, 3), and the gyro's sensitivity error
+    ``gyro_sensitivity_true`` (3, 3): ``omega_meas = (I + S) omega + bias + noise``.
     """
 
     t: NDArray[np.float64]
@@ -236,6 +258,7 @@ class Flight:
     acc_meas: NDArray[np.float64]
     gyro_bias_true: NDArray[np.float64]
     acc_bias_true: NDArray[np.float64]
+    gyro_sensitivity_true: NDArray[np.float64]
     imu: ImuSpec
     imu_rate_hz: float
     speed_m_s: float
@@ -434,7 +457,8 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
     and climbing turns, 4 to 12 s each. Roll and pitch follow the commands through C2 ramps
     (peak rates ``max_roll_rate_deg_s``, ``max_pitch_rate_deg_s``); the yaw rate is the
     coordinated-turn rate (module docstring), integrated by the trapezoidal rule. The random
-    draws come from three independent streams of ``seed`` (plan, vibration, IMU), so the same
+    draws come from four independent streams of ``seed`` (plan, vibration, IMU noise and biases,
+    gyro sensitivity), so the same
     seed with another ``imu`` flies the same trajectory. ``vibration_m_s2``: RMS per axis of the
     accelerometer vibration (the gyro sees none). ``start_time``: UTC (any form
     :func:`polnav.timeconv.to_posix_seconds` takes) of ``t = 0``; ``lat_deg``, ``lon_deg``
@@ -461,7 +485,9 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
     if n < 2:
         raise PolnavError(f"a flight needs at least 2 IMU samples, got {n} ({duration} s at {rate} Hz)")
 
-    plan_rng, vib_rng, imu_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(3))
+    # a fourth stream for the gyro's sensitivity errors leaves the first three as they were
+    plan_rng, vib_rng, imu_rng, sens_rng = (np.random.default_rng(s)
+                                            for s in np.random.SeedSequence(int(seed)).spawn(4))
     yaw0 = (float(plan_rng.uniform(-180.0, 180.0)) if initial_yaw_deg is None
             else _number("initial_yaw_deg", initial_yaw_deg, -360.0, 360.0)) * _DEG
     segs = _plan(n / rate, plan_rng, max_bank, max_pitch, level_start)
@@ -505,7 +531,9 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
 
     gb = bias(imu.gyro_turn_on_bias, imu.gyro_bias_rw)
     ab = bias(imu.accel_turn_on_bias, imu.accel_bias_rw)
-    gyro = np.clip(omega + gb + imu.gyro_sigma(rate) * imu_rng.standard_normal((n, 3)),
+    S = sens_rng.uniform(-imu.gyro_cross_axis, imu.gyro_cross_axis, (3, 3))
+    S[np.diag_indices(3)] = sens_rng.uniform(-imu.gyro_scale_error, imu.gyro_scale_error, 3)
+    gyro = np.clip(omega + omega @ S.T + gb + imu.gyro_sigma(rate) * imu_rng.standard_normal((n, 3)),
                    -imu.gyro_range, imu.gyro_range)
     acc = np.clip(f_body + vibration + ab + imu.accel_sigma(rate) * imu_rng.standard_normal((n, 3)),
                   -imu.accel_range, imu.accel_range)
@@ -513,7 +541,7 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     return Flight(t=tt[1:], q_nb=q, roll=roll, pitch=pitch, yaw=yaw, omega_body=omega, f_body=f_body,
                   vibration_body=vibration, vel_ned=vel, pos_ned=pos, acc_ned=acc_ned, gyro_meas=gyro,
-                  acc_meas=acc, gyro_bias_true=gb, acc_bias_true=ab, imu=imu, imu_rate_hz=rate, speed_m_s=speed,
+                  acc_meas=acc, gyro_bias_true=gb, acc_bias_true=ab, gyro_sensitivity_true=S, imu=imu, imu_rate_hz=rate, speed_m_s=speed,
                   start_time_s=t0, lat_deg=lat, lon_deg=lon, alt_m=alt, seed=int(seed), segments=tuple(segs))
 
 

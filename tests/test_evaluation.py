@@ -231,7 +231,21 @@ def test_flight_bench_with_the_horizon_fuses_roll_pitch():
     with_horizon = evaluate_flights(2, horizon_sigma_deg=0.25, **kw)[0]
     for k in ("roll_rmse_deg", "pitch_rmse_deg"):
         assert with_horizon[k] < sun_only[k]
-    assert with_horizon["n_obs"] == sun_only["n_obs"]  # counts the sun observations only
+    # the camera's observations are counted, the horizon's beside the sun's (one of each a frame)
+    assert with_horizon["n_obs"] == 2 * sun_only["n_obs"]
+
+
+def test_corrupted_horizon_fixes_are_corrupted_and_counted_too():
+    """With the horizon, the corrupted fraction applies to its roll/pitch fixes as well, and the
+    gate's rejections are matched to both kinds of observation."""
+    from polnav.evaluation import evaluate_flights
+
+    kw = dict(kinds=("ekf",), duration_s=10.0, imu_rate_hz=100.0, workers=1, horizon_sigma_deg=0.25,
+              cases=(("corrupted", 0.2, 0.0),))
+    r = evaluate_flights(2, **kw)[0]
+    # 2 flights x 100 frames x 2 observations, 20 % of each stream corrupted
+    assert r["n_obs"] == 400 and r["n_corrupted"] == 80
+    assert r["n_rejected_corrupted"] >= 0.9 * r["n_corrupted"] and r["n_accepted_corrupted"] <= 4
 
 
 def test_full_path_flights_render_fuse_and_score():

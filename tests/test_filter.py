@@ -91,8 +91,9 @@ def run_late_and_now(tr, acc, **kw):
 def test_zero_noise_converges_to_the_truth(kind):
     tr = Truth(T=10.0)
     q0 = Q.multiply(tr.q(0.0), Q.from_rotvec([2 * DEG, -3 * DEG, 4 * DEG]))
-    # exact data, but stated noise of a good compass (0.05 deg) and a near-perfect gyro
-    kw = {"gyro_noise": 1e-6, "gyro_bias_walk": 1e-8, "gravity_sigma_rad": 0.002, "gravity_rate_tol": 10.0}
+    # exact data, but stated noise of a good compass (0.05 deg) and a near-perfect gyro (no
+    # sensitivity error either)
+    kw = {"imu": ImuNoise(gyro_noise=1e-6, gyro_bias_walk=1e-8), "gravity_sigma_rad": 0.002, "gravity_rate_tol": 10.0}
     h = run_filter(tr.t, tr.gyro, tr.acc(), tr.sun_obs(cov_sigma=0.05 * DEG), kind=kind, q_nb0=q0, **kw)
     err = np.linalg.norm(att_err(h.q_nb, tr.q(h.t)), axis=-1)
     # from 5.4 deg to the truth: below 0.002 deg (no noise; the limit is the truth itself)
@@ -574,3 +575,12 @@ def test_bad_airspeed_is_rejected():
                 np.r_[np.full(t.size - 1, 15.0), -0.1], "x"):
         with pytest.raises(PolnavError):
             run_filter(t, gyro, acc, (), q_nb0=[1.0, 0.0, 0.0, 0.0], airspeed_m_s=bad)
+
+
+def test_overriding_the_gyro_noise_keeps_the_rest_of_the_imu_model():
+    """gyro_noise / gyro_bias_walk replace only themselves: the preset's sensitivity error and
+    accelerometer figure stay (they once fell back to zero)."""
+    base = ImuNoise.preset("bmi088")
+    f = AttitudeFilter(imu="bmi088", gyro_noise=1e-4)
+    assert f.imu.gyro_noise == 1e-4 and f.imu.gyro_bias_walk == base.gyro_bias_walk
+    assert f.imu.gyro_scale_sigma == base.gyro_scale_sigma > 0 and f.imu.acc_noise == base.acc_noise

@@ -156,7 +156,8 @@ def test_max_bank_reached_not_exceeded(seed, bank):
 def test_gyro_and_accel_noise_match_datasheet_density():
     f = simulate_flight(60.0, 400.0, seed=4)
     n = f.n
-    for resid, sigma in ((f.gyro_meas - f.omega_body - f.gyro_bias_true, f.imu.gyro_sigma(400.0)),
+    S = f.gyro_sensitivity_true
+    for resid, sigma in ((f.gyro_meas - f.omega_body @ (np.eye(3) + S).T - f.gyro_bias_true, f.imu.gyro_sigma(400.0)),
                          (f.acc_meas - f.f_body - f.vibration_body - f.acc_bias_true, f.imu.accel_sigma(400.0))):
         s = resid.std(axis=0)
         # the sample std of n Gaussian values has relative standard error 1 / sqrt(2 (n - 1))
@@ -171,6 +172,22 @@ def test_gyro_and_accel_noise_match_datasheet_density():
     steps = np.diff(f.gyro_bias_true, axis=0)
     rw = f.imu.gyro_bias_rw * np.sqrt(f.dt)
     assert np.all(np.abs(steps.std(axis=0) / rw - 1.0) < 5.0 / np.sqrt(2 * (n - 2)))
+    # sensitivity: scale factors and cross-axis terms within their datasheet ranges
+    assert np.all(np.abs(np.diag(S)) <= f.imu.gyro_scale_error) and np.any(np.diag(S) != 0)
+    off = S[~np.eye(3, dtype=bool)]
+    assert np.all(np.abs(off) <= f.imu.gyro_cross_axis) and np.any(off != 0)
+
+
+def test_gyro_sensitivity_error_is_drawn_from_its_own_stream():
+    """The sensitivity error has a stream of its own: the same seed with an error-free part
+    flies the same trajectory with the same noise and biases, and differs only by S omega."""
+    from dataclasses import replace
+
+    f = simulate_flight(5.0, 200.0, seed=9)
+    g = simulate_flight(5.0, 200.0, seed=9, imu=replace(ICM42688P, gyro_scale_error=0.0, gyro_cross_axis=0.0))
+    assert np.array_equal(g.gyro_sensitivity_true, np.zeros((3, 3)))
+    np.testing.assert_array_equal(f.acc_meas, g.acc_meas)
+    np.testing.assert_allclose(f.gyro_meas - g.gyro_meas, f.omega_body @ f.gyro_sensitivity_true.T, atol=1e-15)
 
 
 def test_vibration_is_band_limited_with_the_requested_rms():

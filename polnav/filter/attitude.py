@@ -133,6 +133,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import replace
 
 import numpy as np
 from scipy.stats import chi2
@@ -299,11 +300,11 @@ class AttitudeFilter:
         elif not isinstance(imu, ImuNoise):
             raise PolnavError(f"imu must be an ImuNoise or a preset name, got {imu!r}")
         if gyro_noise is not None or gyro_bias_walk is not None:
-            imu = ImuNoise(
+            imu = replace(
+                imu,
                 gyro_noise=imu.gyro_noise if gyro_noise is None else float(gyro_noise),
                 gyro_bias_walk=imu.gyro_bias_walk if gyro_bias_walk is None else float(gyro_bias_walk),
-                acc_noise=imu.acc_noise,
-                source="user",
+                source=f"user, over {imu.source}",
             )
         self.imu = imu
         if kind == "ekf":

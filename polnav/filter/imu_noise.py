@@ -135,38 +135,44 @@ class ImuNoise:
 
 
 #: Presets with their sources (figures are the datasheets' typical values). The sensitivity
-#: error of 1 % is our assumption for the class: MEMS gyro datasheets give a scale-factor
-#: tolerance of about 0.5 to 1 % and a cross-axis sensitivity of 1 to 2 % before the
-#: autopilot's own calibration.
+#: error is the spread of the datasheets' scale-factor tolerance and cross-axis sensitivity
+#: before the autopilot's own calibration (assumed: about 0.5 to 1 % and 1 to 2 % for the
+#: class), as the per-axis sigma of an isotropic error rate: a scale error uniform in +-s and
+#: cross-axis terms uniform in +-c (:class:`polnav.flightsim.ImuSpec`) turn a rate ``w`` about
+#: one axis into an error vector of variance ``(s^2 + 2 c^2) w^2 / 3``, i.e. a per-axis sigma of
+#: ``sqrt((s^2 + 2 c^2) / 9)``: 0.5 % for +-0.5 % / +-1 %, 0.58 % for +-1 % / +-1 %.
 IMU_PRESETS: dict[str, ImuNoise] = {
     # TDK InvenSense ICM-42688-P datasheet (DS-000347): gyro rate noise spectral density
     # 0.0028 deg/s/sqrt(Hz), accelerometer noise 70 ug/sqrt(Hz). It states no bias instability;
     # we take a bias random walk of 3e-4 deg/s/sqrt(s) (about 1 deg/h-class MEMS drift over a
-    # 100 s correlation time, times a safety factor of a few).
+    # 100 s correlation time, times a safety factor of a few). Sensitivity +-0.5 %, cross-axis
+    # +-1 % (assumed).
     "icm-42688-p": ImuNoise.from_datasheet(
         gyro_noise_dps_rthz=0.0028,
         bias_walk_dps_rts=3e-4,
         acc_noise_ug_rthz=70.0,
-        gyro_scale_pct=1.0,
+        gyro_scale_pct=0.5,
         source="TDK ICM-42688-P datasheet: gyro 0.0028 dps/rtHz, accel 70 ug/rtHz; bias walk 3e-4 dps/rts, "
-               "sensitivity error 1 % (assumed)",
+               "sensitivity error 0.5 % per axis (assumed +-0.5 % scale, +-1 % cross-axis)",
     ),
     # Bosch BMI088 datasheet (BST-BMI088-DS001): gyro rate noise density 0.014 deg/s/sqrt(Hz),
     # accelerometer noise density 175 ug/sqrt(Hz). Bias instability: about 2 deg/h (Bosch's
     # figure for the BMI088 gyro); modelled as a random walk with bias_safety=3 over 100 s.
+    # Sensitivity +-1 %, cross-axis +-1 % (assumed).
     "bmi088": ImuNoise.from_datasheet(
         gyro_noise_dps_rthz=0.014,
         bias_instability_deg_h=2.0,
         acc_noise_ug_rthz=175.0,
-        gyro_scale_pct=1.0,
+        gyro_scale_pct=0.58,
         source="Bosch BMI088 datasheet: gyro 0.014 dps/rtHz, bias instability 2 deg/h, accel 175 ug/rtHz; "
-               "sensitivity error 1 % (assumed)",
+               "sensitivity error 0.58 % per axis (assumed +-1 % scale, +-1 % cross-axis)",
     ),
 }
 
 #: The filter's default: the BMI088 gyro noise (five times the ICM-42688-P figure, covering the
 #: vibration of a small multirotor) with the bias walk of 3e-4 deg/s/sqrt(s) (several times the
-#: random walk equivalent of either part's bias instability, to be safe).
+#: random walk equivalent of either part's bias instability, to be safe) and a sensitivity error
+#: of 1 % per axis (about twice the presets': an IMU of unknown calibration, as BROAD's).
 DEFAULT_IMU = ImuNoise.from_datasheet(
     gyro_noise_dps_rthz=0.014,
     bias_walk_dps_rts=3e-4,
