@@ -353,10 +353,15 @@ def test_gate_sigma_and_history_export():
 
 def test_heading_realignment_and_init_from_roll_pitch_and_heading():
     f = AttitudeFilter("ekf", realign_after=3, init_attitude_sigma_deg=2.0)
+    # a roll/pitch fix is a primary once a second one agrees with it: a corrupted first one
+    # (40 deg off) and its disagreeing successor start nothing
+    f.update_roll_pitch(0.8, -0.05, np.eye(2) * 1e-4, 0.0)
+    f.update_heading(math.radians(30.0), 0.01, 0.0)
     f.update_roll_pitch(0.1, -0.05, np.eye(2) * 1e-4, 0.0)
     assert not f.health["initialized"]
+    f.update_roll_pitch(0.1, -0.05, np.eye(2) * 1e-4, 0.0)
+    assert f.health["initialized"] and f.health["init_source"] == "roll_pitch+heading"
     assert f.update_heading(math.radians(30.0), 0.01, 0.0)
-    assert f.health["init_source"] == "roll_pitch+heading"
     assert np.allclose(f.euler_deg, np.degrees([0.1, -0.05, math.radians(30.0)]), atol=1e-9)
     # the compass now says 120 deg, again and again: realign after 3 rejections
     results = [f.update_heading(math.radians(120.0), 0.01, 0.0) for _ in range(3)]
@@ -584,3 +589,85 @@ def test_overriding_the_gyro_noise_keeps_the_rest_of_the_imu_model():
     f = AttitudeFilter(imu="bmi088", gyro_noise=1e-4)
     assert f.imu.gyro_noise == 1e-4 and f.imu.gyro_bias_walk == base.gyro_bias_walk
     assert f.imu.gyro_scale_sigma == base.gyro_scale_sigma > 0 and f.imu.acc_noise == base.acc_noise
+
+
+def _spin_run(f, tr, obs, acc=None, every=5):
+    """Feed ``tr``'s gyro (and gravity every ``every`` samples) and ``obs`` (at their arrival)."""
+    obs = sorted(obs, key=lambda o: o.t_arrival)
+    k = 0
+    for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
+        f.predict(g, ti)
+        if acc is not None and i % every == 0:
+            f.update_gravity(acc[i], ti)
+        while k < len(obs) and obs[k].t_arrival <= ti:
+            f.update(obs[k])
+            k += 1
+
+
+def test_realignment_waits_for_two_rejected_observations_that_agree():
+    """The 5th rejection in a row is a corrupted fix: realigning to it would be wrong; the next
+    rejected (clean) one asks for a correction the corrupted one did not, and the one after
+    agrees with it: the realignment comes then, and from a clean fix."""
+    tr = Truth(T=4.0, seed=5)
+    wrong = Q.multiply(Q.from_rotvec([0, 0, 60 * DEG]), tr.q(0.0))
+    obs = tr.sun_obs(sigma=0.1 * DEG)
+    bad = obs[4]  # the fifth: 30 deg off about the body's x axis
+    obs[4] = Observation(t=bad.t, kind="sun", z=Q.rotate(Q.from_rotvec([30 * DEG, 0, 0]), bad.z), cov=bad.cov,
+                         ref=bad.ref)
+    f = AttitudeFilter("ekf", init_attitude_sigma_deg=1.0, realign_after=5, gravity_rate_tol=10.0)
+    f.initialize(wrong, t=0.0)
+    _spin_run(f, tr, obs, tr.acc(sigma=0.02))
+    assert f.health["realignments"] == 1 and f.health["sun_rejected"] == 7
+    assert np.linalg.norm(att_err(f.q_nb, tr.q(tr.t[-1]))) < 0.5 * DEG
+
+
+def test_roll_pitch_realignment_recovers_a_wrong_tilt():
+    """A start 20 deg off in roll: the horizon's fixes are all rejected at first; at the
+    realign_after-th (agreeing with the one before) roll and pitch are reset from it, the yaw
+    kept; the later fixes are accepted and hold the truth."""
+    tr = Truth(T=3.0, seed=6)
+    wrong = Q.multiply(tr.q(0.0), Q.from_rotvec([20 * DEG, 0, 0]))
+    obs = []
+    for tk in np.arange(0.0, 3.0, 0.1):
+        r, p, _ = Q.to_euler_zyx(tr.q(tk))
+        obs.append(Observation(t=float(tk), kind="roll_pitch", z=np.array([float(r), float(p)]),
+                               cov=np.eye(2) * (0.2 * DEG) ** 2))
+    f = AttitudeFilter("ekf", init_attitude_sigma_deg=1.0, realign_after=5)
+    f.initialize(wrong, t=0.0)
+    k = 0
+    for ti, g in zip(tr.t, tr.gyro):
+        f.predict(g, ti)
+        while k < len(obs) and obs[k].t <= ti + 1e-9:
+            yaw_before = f.euler_deg[2]
+            accepted = f.update(obs[k])
+            if k < 4:
+                assert not accepted and f.health["realignments"] == 0
+            if k == 4:  # the fifth rejection realigns: roll/pitch from it, the yaw kept
+                assert not accepted and f.health["realignments"] == 1
+                assert np.isclose(f.euler_deg[2], yaw_before, atol=1e-9)
+                assert np.allclose(f.euler_deg[:2], np.degrees(obs[k].z), atol=1e-9)
+            if k > 5:
+                assert accepted
+            k += 1
+    assert f.health["roll_pitch_rejected"] == 5
+    r_true, p_true, _ = np.degrees(Q.to_euler_zyx(tr.q(tr.t[-1])))
+    assert max(abs(f.euler_deg[0] - r_true), abs(f.euler_deg[1] - p_true)) < 0.5
+
+
+def test_a_start_from_late_observations_begins_at_their_time():
+    """With every camera observation 200 ms late, the filter starts from the first ones at their
+    own time, the gyro samples since kept and propagated: no observation is too old, and the
+    state agrees with the on-time run's."""
+    tr = Truth(T=4.0, rate=200.0, seed=7)
+    acc = tr.acc(sigma=0.02)
+    late = tr.sun_obs(sigma=0.1 * DEG, latency=0.2)
+    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
+    kw = {"kind": "ekf", "gravity_rate_tol": 10.0}
+    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
+    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
+    assert h1.health["too_old"] == 0 and h1.health["sun_accepted"] == len(late) - 1  # one starts it
+    assert h1.health["sun_accepted"] == h0.health["sun_accepted"]
+    # not identical: the late start takes the gravity sample of its arrival (turned back by the
+    # gyro) and not the first one; the two runs still agree to a tenth of their sigma
+    err = np.linalg.norm(att_err(h1.q_nb[-1], h0.q_nb[-1]))
+    assert err < 0.1 * np.sqrt(np.max(np.diag(h1.P[-1])[:3]))

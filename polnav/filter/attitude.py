@@ -19,10 +19,12 @@ Behaviour (all counted in :attr:`AttitudeFilter.health`):
   ``nis / chi2.ppf(gate_probability, dof)`` (``gate_sigma`` instead: the threshold of a
   ``gate_sigma``-sigma scalar gate carried to ``dof`` degrees of freedom through its
   probability); a ratio above 1 rejects the update and leaves the state untouched.
-- **Realignment**: after ``realign_after`` consecutive rejected sun (or heading, or magnetometer)
-  observations the attitude is reset from the observation (sun/mag: TRIAD with the latest gravity
-  direction, or the current estimate's, as primary; heading: the yaw, keeping roll and pitch) and
-  the attitude block of ``P`` reset to ``init_attitude_sigma_deg`` (cross terms cleared).
+- **Realignment**: after ``realign_after`` consecutive rejected sun (or heading, roll/pitch or
+  magnetometer) observations the attitude is reset from the observation (sun/mag: TRIAD with the
+  latest gravity direction, or the current estimate's, as primary; heading: the yaw, keeping roll
+  and pitch; roll/pitch: those, keeping the yaw) and the attitude block of ``P`` reset to
+  ``init_attitude_sigma_deg`` (cross terms cleared). So a start from a corrupted first fix, or
+  a tilt the turns pulled away, is undone by the observations that keep disagreeing with it.
 - **Adaptive gravity noise**: the accelerometer direction's standard deviation is
   ``gravity_sigma_rad * sqrt(1 + (dev / gravity_acc_tol)^2 + (rate / gravity_rate_tol)^2)`` with
   ``dev = | |a| - g | / g`` and ``rate`` the latest measured turn rate (rad/s); beyond
@@ -150,10 +152,14 @@ from polnav.filter.models import (
     heading_model,
     roll_pitch_model,
     tangent_basis,
+    wrap_angle,
 )
 from polnav.filter.observation import Observation
 from polnav.filter.quaternion import (
+    angle_s,
+    conjugate_s,
     euler_zyx_s,
+    exp_s,
     from_euler_zyx,
     from_matrix,
     inverse_matrix_s,
@@ -172,7 +178,10 @@ _Q_ID = (1.0, 0.0, 0.0, 0.0)
 #: the time constant (s) of the fast average whose spread about the slow one is the linear
 #: acceleration of the inertial gravity mode (faster sample-to-sample noise is treated as white)
 _GAV_FAST_S = 0.1
-_REALIGN_KINDS = ("sun", "heading", "mag")
+_REALIGN_KINDS = ("sun", "heading", "roll_pitch", "mag")
+#: two successive rejected observations agree on a realignment when the corrections they ask
+#: for differ by at most this (deg): far above a compass' noise, far below a corrupted fix
+REALIGN_AGREE_DEG = 3.0
 #: the health keys of each observation kind: (test ratio, accepted, rejected)
 _KEYS = {k: (f"{k}_test_ratio", f"{k}_accepted", f"{k}_rejected") for k in ("sun", "heading", "roll_pitch", "gravity", "mag")}
 
@@ -386,10 +395,15 @@ class AttitudeFilter:
         self._t: float | None = None
         self._last_gyro = np.zeros(3)
         self._t_pre: float | None = None
+        #: the gyro samples (t, w) before the initialization, the last max_delay_s + 1 s of them:
+        #: a start from late observations begins at their time and propagates through these
+        self._pre: deque = deque()
         self._events: deque = deque()
         self._replaying = False
         self._n_predict = 0
         self._consecutive = dict.fromkeys(_REALIGN_KINDS, 0)
+        #: per kind, the correction the last rejected observation asked for (realignment)
+        self._realign_prev: dict[str, tuple] = {}
         self._pending: dict = {}  # kind -> (t, model) for the initialization from observations
         self._last_down: tuple[float, np.ndarray] | None = None  # (t, body down) from gravity
         # inertial gravity mode: (W, abar (body, gyro-turned), s2, t_last_sample, t_next_fusion,
@@ -461,9 +475,9 @@ class AttitudeFilter:
         """Start from ``q_nb`` (scalar-first, body to NED) at time ``t`` (``None``: the next gyro
         sample's time), or with ``q_nb=None`` wait for the first gravity and sun observations
         (TRIAD). Clears the health counters and the delay buffer."""
-        t_pre, gyro = self._t_pre, self._last_gyro
+        t_pre, gyro, pre = self._t_pre, self._last_gyro, self._pre
         self._reset_runtime()
-        self._t_pre, self._last_gyro = t_pre, gyro
+        self._t_pre, self._last_gyro, self._pre = t_pre, gyro, pre
         if q_nb is None:
             return
         q = np.asarray(q_nb, dtype=np.float64)
@@ -481,16 +495,28 @@ class AttitudeFilter:
         self._health["init_source"] = source
         if t is None:
             t = self._t_pre
-        elif self._t_pre is not None:
-            t = max(t, self._t_pre)
         self._t = t
         self._events.clear()
         if t is not None:
             self._push_event(t, None)
+        # a start in the past (late observations): on through the gyro samples kept since then
+        for tk, wk in list(self._pre):
+            if tk > self._t + 1e-12:
+                self._propagate(wk, tk)
+        self._pre.clear()
 
     def _try_init(self, kind: str, model, t: float) -> bool:
         """Store ``model`` for the initialization; start when a primary (gravity / roll-pitch) and a
-        secondary (sun / heading / mag) are at hand within 1 s."""
+        secondary (sun / heading / mag) are at hand within 1 s. A roll/pitch fix becomes a
+        primary only when the one before it, within 1 s, agrees with it to ``REALIGN_AGREE_DEG``
+        (one corrupted horizon would otherwise set the tilt; the accelerometer's gravity is
+        taken as it comes)."""
+        if kind == "roll_pitch":
+            prev = self._pending.get("roll_pitch?")
+            self._pending["roll_pitch?"] = (t, model)
+            if prev is None or abs(t - prev[0]) > 1.0 or np.max(np.abs(wrap_angle(model.z - prev[1].z))) > (
+                    math.radians(REALIGN_AGREE_DEG)):
+                return False
         self._pending[kind] = (t, model)
         prim = [k for k in ("gravity", "roll_pitch") if k in self._pending]
         sec = [k for k in ("sun", "mag", "heading") if k in self._pending]
@@ -506,6 +532,15 @@ class AttitudeFilter:
         else:
             roll, pitch = float(mp.z[0]), float(mp.z[1])
             down_b = rotate_inverse_s(tuple(from_euler_zyx(roll, pitch, 0.0)), DOWN_NED)
+        # TRIAD at the earlier of the two times (later observations, late ones too, are fused
+        # after it): the later vector turned back by the gyro's rotation in between
+        t0 = min(tp, ts)
+        sec_b = ms.m if sec[0] != "heading" else None
+        if tp > ts:
+            down_b = np.array(rotate_inverse_s(conjugate_s(self._pre_turn(ts, tp)), down_b))
+            roll = pitch = None  # of the turned down_b
+        elif sec_b is not None and ts > tp:
+            sec_b = np.array(rotate_inverse_s(conjugate_s(self._pre_turn(tp, ts)), sec_b))
         try:
             if sec[0] == "heading":
                 if roll is None:
@@ -514,13 +549,33 @@ class AttitudeFilter:
                     roll = math.atan2(float(down_b[1]), float(down_b[2]))
                 q = from_euler_zyx(roll, pitch, float(ms.z[0]))
             else:
-                q = triad(down_b, DOWN_NED, ms.m, ms.r)
+                q = triad(down_b, DOWN_NED, sec_b, ms.r)
         except PolnavError:
             return False
         sig = self.init_attitude_sigma
-        self._start(q, np.zeros(3), sig, max(tp, ts), f"{prim[0]}+{sec[0]}")
+        self._start(q, np.zeros(3), sig, t0, f"{prim[0]}+{sec[0]}")
         self._pending.clear()
         return True
+
+    def _pre_turn(self, t_a: float, t_b: float):
+        """The body's rotation from ``t_a`` to ``t_b`` (``t_a <= t_b``; ``R(t_b) = R(t_a)
+        R(dq)``) from the gyro samples kept before the initialization (each held over its
+        interval; before the first kept and after the last, the nearest one's rate)."""
+        dq = (1.0, 0.0, 0.0, 0.0)
+        t_prev = None
+        last = self._last_gyro
+        for tk, wk in self._pre:
+            lo = t_a if t_prev is None else max(t_a, t_prev)
+            hi = min(t_b, tk)
+            if hi > lo:
+                x, y, z = (float(v) * (hi - lo) for v in wk)
+                dq = mul_s(dq, exp_s(x, y, z))
+            t_prev, last = tk, wk
+        if t_prev is not None and t_b > max(t_a, t_prev):
+            span = t_b - max(t_a, t_prev)
+            x, y, z = (float(v) * span for v in last)
+            dq = mul_s(dq, exp_s(x, y, z))
+        return normalize_s(dq)
 
     # -- propagation ----------------------------------------------------------------------------
     def predict(self, gyro_rad_s, t: float) -> None:
@@ -531,6 +586,11 @@ class AttitudeFilter:
         t = _time(t)
         h = self._health
         if not self.initialized:
+            if self._t_pre is None or t > self._t_pre:
+                pre = self._pre
+                pre.append((t, w))
+                while len(pre) > 1 and pre[1][0] < t - self.max_delay_s - 1.0:
+                    pre.popleft()
             self._last_gyro = w
             self._t_pre = t
             h["predict_before_init"] += 1
@@ -902,19 +962,39 @@ class AttitudeFilter:
         if kind in self._consecutive:
             if accepted:
                 self._consecutive[kind] = 0
+                self._realign_prev.pop(kind, None)
             else:
                 self._consecutive[kind] += 1
-                if self.realign_after > 0 and self._consecutive[kind] >= self.realign_after:
-                    self._realign(kind, model)
-                    self._consecutive[kind] = 0
+                if self.realign_after > 0 and self._consecutive[kind] >= self.realign_after - 1:
+                    self._consider_realign(kind, model)
         return accepted
 
-    def _realign(self, kind: str, model) -> None:
-        be = self._be
-        q = be.q
-        if isinstance(model, EulerModel):  # heading: keep roll and pitch
-            roll, pitch, _ = euler_zyx_s(q)
-            qn = from_euler_zyx(roll, pitch, float(model.z[0]))
+    def _consider_realign(self, kind: str, model) -> None:
+        """After ``realign_after`` rejections in a row, realign from the latest observation if it
+        and the one rejected before it ask for the same correction of the estimate (within
+        ``REALIGN_AGREE_DEG``): a corrupted observation at the end of the run is not taken as
+        the new attitude; the count goes on until two agree."""
+        qn = self._realign_target(model)
+        if qn is None:
+            return
+        d = mul_s(conjugate_s(self._be.q), qn)  # the correction, body frame: q_hat (x) d = qn
+        prev = self._realign_prev.get(kind)
+        self._realign_prev[kind] = d
+        if self._consecutive[kind] < self.realign_after or prev is None:
+            return
+        if math.degrees(angle_s(mul_s(conjugate_s(prev), d))) <= REALIGN_AGREE_DEG:
+            self._realign(qn)
+            self._consecutive[kind] = 0
+            self._realign_prev.pop(kind, None)
+
+    def _realign_target(self, model):
+        """The attitude an observation implies (``None`` when it cannot give one)."""
+        q = self._be.q
+        if isinstance(model, EulerModel):  # heading / roll-pitch: the measured angles, keep the rest
+            rpy = list(euler_zyx_s(q))
+            for i, v in zip(model.which, model.z.tolist()):
+                rpy[i] = v
+            qn = from_euler_zyx(*rpy)
         else:
             if self._last_down is not None and self._t is not None and abs(self._t - self._last_down[0]) < 1.0:
                 down_b = self._last_down[1]
@@ -923,12 +1003,17 @@ class AttitudeFilter:
             try:
                 qn = triad(down_b, DOWN_NED, model.m, model.r)
             except PolnavError:
-                return
+                return None
+        return normalize_s(tuple(float(v) for v in qn))
+
+    def _realign(self, qn) -> None:
+        """Reset the attitude to ``qn``, its covariance block to the initial one."""
+        be = self._be
         P = np.array(be.P, copy=True)
         P[:3, :] = 0.0
         P[:, :3] = 0.0
         P[0, 0] = P[1, 1] = P[2, 2] = self.init_attitude_sigma**2
-        be.reset(normalize_s(tuple(float(v) for v in qn)), be.b, P)
+        be.reset(qn, be.b, P)
         self._health["realignments"] += 1
         self._events.clear()
         self._push_event(self._t, None)

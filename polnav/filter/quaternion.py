@@ -198,6 +198,17 @@ def mul_s(p, q):
     )
 
 
+def conjugate_s(q):
+    """``[w, -x, -y, -z]`` of a quaternion tuple: the inverse rotation of a unit one."""
+    return (q[0], -q[1], -q[2], -q[3])
+
+
+def angle_s(q) -> float:
+    """The rotation angle (rad, in ``[0, pi]``) of a unit quaternion tuple: ``|Log(q)|``."""
+    x, y, z = log_s(q)
+    return math.sqrt(x * x + y * y + z * z)
+
+
 def exp_s(x: float, y: float, z: float):
     """``Exp([x, y, z])`` as a tuple ``(w, x, y, z)``."""
     th2 = x * x + y * y + z * z

@@ -35,7 +35,7 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from polnav.filter.backend import NominalState
 from polnav.filter.imu_noise import ImuNoise
-from polnav.filter.quaternion import exp_s, log_s, mul_s, normalize_s
+from polnav.filter.quaternion import conjugate_s, exp_s, log_s, mul_s, normalize_s
 
 __all__ = ["UsqueUKF"]
 
@@ -215,7 +215,7 @@ class UsqueUKF(NominalState):
         w = (float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2])
         self._w = w
         dq = exp_s(w[0] * dt, w[1] * dt, w[2] * dt)
-        self._dq_conj = (dq[0], -dq[1], -dq[2], -dq[3])
+        self._dq_conj = conjugate_s(dq)
         kf = self.kf
         kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]))
         kf.predict(dt=dt, UT=_unscented_transform)
