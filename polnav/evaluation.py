@@ -372,7 +372,8 @@ def _filter_kwargs_for(fl: Flight, filter_kwargs: dict | None) -> dict[str, Any]
 
 def _flight_job(args: tuple) -> dict[str, Any]:
     (seed, kind, case, outlier_fraction, latency_s, duration_s, imu_rate_hz, sun_rate_hz, sun_sigma_deg,
-     settle_s, nees_every, error_frame, flight_kwargs, filter_kwargs, airspeed, horizon_sigma_deg) = args
+     settle_s, nees_every, error_frame, flight_kwargs, filter_kwargs, airspeed, horizon_sigma_deg,
+     horizon_terrain_deg) = args
     from polnav.flightsim import roll_pitch_observations, simulate_flight
 
     fl = simulate_flight(duration_s, imu_rate_hz, seed, **(flight_kwargs or {}))
@@ -382,7 +383,8 @@ def _flight_job(args: tuple) -> dict[str, Any]:
     horizon, h_outliers = [], np.zeros(0, dtype=bool)
     if horizon_sigma_deg is not None:
         res = roll_pitch_observations(fl, sun_rate_hz, horizon_sigma_deg, seed=seed + 104729,
-                                      outlier_fraction=outlier_fraction, latency_s=latency_s)
+                                      outlier_fraction=outlier_fraction, latency_s=latency_s,
+                                      terrain_sigma_deg=horizon_terrain_deg)
         horizon, h_outliers = list(res), np.asarray(res.outlier, dtype=bool)
     t0 = time.perf_counter()
     fkw = _filter_kwargs_for(fl, filter_kwargs)
@@ -431,7 +433,8 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
                      error_frame: str = "body", seed: int = 0, workers: int = 2,
                      cases: Sequence[tuple[str, float, float]] = FLIGHT_CASES, flight_kwargs: dict | None = None,
                      filter_kwargs: dict | None = None, airspeed: bool = False,
-                     horizon_sigma_deg: float | None = None) -> list[dict[str, Any]]:
+                     horizon_sigma_deg: float | None = None,
+                     horizon_terrain_deg: float = 0.0) -> list[dict[str, Any]]:
     """Monte Carlo over ``n_flights`` simulated flights (:func:`polnav.flightsim.simulate_flight`,
     ``duration_s`` at ``imu_rate_hz``, seeds ``seed .. seed + n_flights - 1``, the same flights in
     every case and for every kind), for each case of ``cases`` (name, fraction of corrupted
@@ -441,7 +444,9 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
     (true, constant) airspeed ``speed_m_s`` for the centripetal compensation of the gravity
     direction (``run_filter(airspeed_m_s=)``); with ``horizon_sigma_deg`` the compass' horizon
     roll/pitch too (:func:`polnav.flightsim.roll_pitch_observations`, at the camera rate, that
-    sigma each; what the compass gives with a clear sky and the horizon in view). The filter is configured with the noise preset of the flight's IMU
+    sigma each; what the compass gives with a clear sky and the horizon in view), plus with
+    ``horizon_terrain_deg`` an error they do not report, correlated over 10 s (a skyline's:
+    ``roll_pitch_observations(terrain_sigma_deg=)``). The filter is configured with the noise preset of the flight's IMU
     (``ImuSpec.filter_preset``) unless ``filter_kwargs`` names an ``imu`` (``None``: the
     defaults).
 
@@ -462,7 +467,8 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
     if error_frame not in ("body", "world"):
         raise PolnavError(f"error_frame is 'body' or 'world', got {error_frame!r}")
     jobs = [(seed + i, kind, name, frac, lat, duration_s, imu_rate_hz, sun_rate_hz, sun_sigma_deg, settle_s,
-             nees_every, error_frame, flight_kwargs, filter_kwargs, bool(airspeed), horizon_sigma_deg)
+             nees_every, error_frame, flight_kwargs, filter_kwargs, bool(airspeed), horizon_sigma_deg,
+             float(horizon_terrain_deg))
             for kind in kinds for name, frac, lat in cases for i in range(n_flights)]
     results = _map(_flight_job, jobs, workers, "flights")
     lo, hi = chi2.ppf([0.025, 0.975], 3)
@@ -707,6 +713,8 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
     imu = replace(ICM42688P, accel_turn_on_bias=CALIBRATED_ACCEL_MG * 1e-3 * GRAVITY_M_S2)
     extra = (("clear, AttitudeFilter() defaults", {"filter_kwargs": {"imu": None},
                                                    "horizon_sigma_deg": HORIZON_SIGMA_DEG}),
+             (f"clear, the horizon {HORIZON_SIGMA_DEG:g} deg off over 10 s (a skyline's error)",
+              {"horizon_sigma_deg": HORIZON_SIGMA_DEG, "horizon_terrain_deg": HORIZON_SIGMA_DEG}),
              ("sun only (no horizon in view)", {}),
              (f"sun only, accelerometer offset {CALIBRATED_ACCEL_MG:g} mg", {"flight_kwargs": {"imu": imu}}),
              ("sun only, airspeed-compensated gravity (gravity_mode=block)",

@@ -688,14 +688,35 @@ def heading_observations(flight: Flight, rate_hz: float = 10.0, sigma_deg: float
 def roll_pitch_observations(flight: Flight, rate_hz: float = 10.0,
                             sigma_deg: float = DEFAULT_ROLL_PITCH_SIGMA_DEG, *, seed: int = 0,
                             outlier_fraction: float = 0.0, outlier_range_deg: tuple[float, float] = (5.0, 90.0),
-                            latency_s: float = 0.0, t0_s: float = 0.0) -> SimObservations:
+                            latency_s: float = 0.0, t0_s: float = 0.0, terrain_sigma_deg: float = 0.0,
+                            terrain_corr_s: float = 10.0) -> SimObservations:
     """Fast-path ``roll_pitch`` observations (a horizon fix): ``z = [roll, pitch]`` (ZYX, rad)
-    plus independent Gaussian noise of ``sigma_deg`` each (default 1 deg, conservative);
-    outliers: both angles off by ``outlier_range_deg`` with random signs."""
+    plus independent Gaussian noise of ``sigma_deg`` each (default 1 deg, conservative), the
+    covariance they state; outliers: both angles off by ``outlier_range_deg`` with random signs.
+
+    ``terrain_sigma_deg``: an error the horizon does not report, a first-order Gauss-Markov
+    process per angle of that standard deviation and correlation time ``terrain_corr_s`` (a
+    skyline of trees, buildings and hills, slowly changing as the vehicle flies and turns),
+    added to the white noise."""
     s, frac, lat = _common(sigma_deg, outlier_fraction, latency_s, seed)
+    ts = _number("terrain_sigma_deg", terrain_sigma_deg, 0.0, 90.0) * _DEG
+    tc = _number("terrain_corr_s", terrain_corr_s, 0.0, 1e6, lo_open=True)
     t = _frame_times(flight, rate_hz, t0_s)
     truth = flight.euler_at(t)[:, :2]
-    return _scalar_like(t, truth, np.full(truth.shape, s), "roll_pitch", frac, outlier_range_deg, lat, seed)
+    obs = _scalar_like(t, truth, np.full(truth.shape, s), "roll_pitch", frac, outlier_range_deg, lat, seed)
+    if ts == 0.0:
+        return obs
+    # x[k] = a x[k-1] + sqrt(1 - a^2) ts n[k], a = exp(-dt / tc), stationary from the start
+    rng = np.random.default_rng([seed, 1])
+    a = np.exp(-np.diff(t, prepend=t[0]) / tc)
+    x = np.empty(truth.shape)
+    x[0] = ts * rng.standard_normal(2)
+    n = rng.standard_normal(truth.shape)
+    for k in range(1, len(t)):  # a recursion over frames (tens per second), not over pixels
+        x[k] = a[k] * x[k - 1] + np.sqrt(1.0 - a[k] ** 2) * ts * n[k]
+    out = [replace(o, z=o.z + x[i]) for i, o in enumerate(obs)]
+    return SimObservations(out, outlier=obs.outlier, truth=obs.truth, error_rad=np.linalg.norm(_wrap(
+        np.array([o.z for o in out]) - obs.truth), axis=1))
 
 
 def _scalar_like(t: NDArray, truth: NDArray, sig: NDArray, kind: str, frac: float,

@@ -263,6 +263,22 @@ def test_heading_and_roll_pitch_observations(flight):
     assert np.all(np.abs(np.std(z - rp.truth, axis=0) / DEG - 1.0) < 5.0 / np.sqrt(2 * len(rp)))
 
 
+def test_roll_pitch_terrain_error_is_a_correlated_unreported_error():
+    """terrain_sigma_deg adds a stationary first-order Gauss-Markov error: its standard
+    deviation, its lag-one correlation exp(-dt / tau), and a covariance that does not report it."""
+    fl = simulate_flight(600.0, 50.0, seed=3, max_bank_deg=0.0, max_pitch_deg=0.0)
+    kw = dict(rate_hz=10.0, sigma_deg=0.01, seed=4)
+    white = roll_pitch_observations(fl, **kw)
+    rp = roll_pitch_observations(fl, terrain_sigma_deg=0.5, terrain_corr_s=2.0, **kw)
+    assert all(np.array_equal(a.cov, b.cov) for a, b in zip(rp, white))
+    x = np.array([o.z for o in rp]) - np.array([o.z for o in white])  # the terrain part alone
+    n_eff = len(x) / (2 * 2.0 * 10.0)  # independent samples: one per two correlation times
+    assert np.all(np.abs(x.std(axis=0) / (0.5 * DEG) - 1.0) < 4.0 / np.sqrt(2 * n_eff))
+    rho = [np.corrcoef(x[:-1, i], x[1:, i])[0, 1] for i in range(2)]
+    assert np.allclose(rho, np.exp(-0.1 / 2.0), atol=0.01)
+    assert np.allclose(rp.error_rad, np.linalg.norm(np.array([o.z for o in rp]) - rp.truth, axis=1))
+
+
 def test_reproducible_with_seed():
     a, b = simulate_flight(5.0, 200.0, seed=9), simulate_flight(5.0, 200.0, seed=9)
     for name in ("q_nb", "omega_body", "gyro_meas", "acc_meas", "gyro_bias_true", "vibration_body"):
