@@ -706,14 +706,16 @@ def roll_pitch_observations(flight: Flight, rate_hz: float = 10.0,
     obs = _scalar_like(t, truth, np.full(truth.shape, s), "roll_pitch", frac, outlier_range_deg, lat, seed)
     if ts == 0.0:
         return obs
-    # x[k] = a x[k-1] + sqrt(1 - a^2) ts n[k], a = exp(-dt / tc), stationary from the start
+    # x[k] = a x[k-1] + sqrt(1 - a^2) ts n[k], a = exp(-dt / tc) (frames evenly spaced),
+    # stationary from the start: x[0] ~ N(0, ts^2)
+    from scipy.signal import lfilter
+
     rng = np.random.default_rng([seed, 1])
-    a = np.exp(-np.diff(t, prepend=t[0]) / tc)
-    x = np.empty(truth.shape)
-    x[0] = ts * rng.standard_normal(2)
+    a = float(np.exp(-1.0 / (rate_hz * tc)))
     n = rng.standard_normal(truth.shape)
-    for k in range(1, len(t)):  # a recursion over frames (tens per second), not over pixels
-        x[k] = a[k] * x[k - 1] + np.sqrt(1.0 - a[k] ** 2) * ts * n[k]
+    x0 = ts * n[0]
+    x = lfilter([np.sqrt(1.0 - a * a) * ts], [1.0, -a], n[1:], axis=0, zi=(a * x0)[None, :])[0]
+    x = np.concatenate([x0[None, :], x])
     out = [replace(o, z=o.z + x[i]) for i, o in enumerate(obs)]
     return SimObservations(out, outlier=obs.outlier, truth=obs.truth, error_rad=np.linalg.norm(_wrap(
         np.array([o.z for o in out]) - obs.truth), axis=1))

@@ -23,8 +23,10 @@ Behaviour (all counted in :attr:`AttitudeFilter.health`):
   magnetometer) observations the attitude is reset from the observation (sun/mag: TRIAD with the
   latest gravity direction, or the current estimate's, as primary; heading: the yaw, keeping roll
   and pitch; roll/pitch: those, keeping the yaw) and the attitude block of ``P`` reset to
-  ``init_attitude_sigma_deg`` (cross terms cleared). So a start from a corrupted first fix, or
-  a tilt the turns pulled away, is undone by the observations that keep disagreeing with it.
+  ``init_attitude_sigma_deg`` (cross terms cleared), once the last two rejected observations ask
+  for the same correction (within ``REALIGN_AGREE_DEG``; a corrupted one is not taken as the new
+  attitude). So a start from a corrupted first fix, or a tilt the turns pulled away, is undone
+  by the observations that keep disagreeing with it.
 - **Adaptive gravity noise**: the accelerometer direction's standard deviation is
   ``gravity_sigma_rad * sqrt(1 + (dev / gravity_acc_tol)^2 + (rate / gravity_rate_tol)^2)`` with
   ``dev = | |a| - g | / g`` and ``rate`` the latest measured turn rate (rad/s); beyond
@@ -254,8 +256,9 @@ class AttitudeFilter:
     - ``init_attitude_sigma_deg`` (5), ``init_bias_sigma_deg_s`` (1, the BMI088's zero-rate
       offset; ICM-42688-P: 0.5): the initial standard deviations, per axis.
     - ``gate_probability`` (0.9999) or ``gate_sigma``: the innovation gate (module docstring).
-    - ``realign_after`` (10): consecutive rejected sun/heading/mag observations before a
-      realignment (0: never).
+    - ``realign_after`` (10, at least 2 to realign): consecutive rejected sun / heading /
+      roll-pitch / mag observations before a realignment, which the last two must agree on
+      (0: never).
     - ``max_delay_s`` (0.3): how far in the past an observation may be stamped.
     - ``gravity_sigma_rad`` (0.03), ``gravity_acc_tol`` (0.03), ``gravity_rate_tol`` (0.02 rad/s),
       ``gravity_max_dev`` (0.5), ``g`` (9.80665): the adaptive gravity update.
@@ -512,8 +515,8 @@ class AttitudeFilter:
         (one corrupted horizon would otherwise set the tilt; the accelerometer's gravity is
         taken as it comes)."""
         if kind == "roll_pitch":
-            prev = self._pending.get("roll_pitch?")
-            self._pending["roll_pitch?"] = (t, model)
+            prev = self._pending.get("roll_pitch_candidate")
+            self._pending["roll_pitch_candidate"] = (t, model)
             if prev is None or abs(t - prev[0]) > 1.0 or np.max(np.abs(wrap_angle(model.z - prev[1].z))) > (
                     math.radians(REALIGN_AGREE_DEG)):
                 return False
