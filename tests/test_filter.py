@@ -87,6 +87,19 @@ def run_late_and_now(tr, acc, **kw):
     return late, h1, h0
 
 
+def _spin_run(f, tr, obs, acc=None, every=5):
+    """Feed ``tr``'s gyro (and gravity every ``every`` samples) and ``obs`` (at their arrival)."""
+    obs = sorted(obs, key=lambda o: o.t_arrival)
+    k = 0
+    for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
+        f.predict(g, ti)
+        if acc is not None and i % every == 0:
+            f.update_gravity(acc[i], ti)
+        while k < len(obs) and obs[k].t_arrival <= ti:
+            f.update(obs[k])
+            k += 1
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_zero_noise_converges_to_the_truth(kind):
     tr = Truth(T=10.0)
@@ -154,16 +167,7 @@ def test_realignment_after_persistent_rejection(kind):
     # the truth spins in place (no centripetal acceleration): no turn-rate inflation of gravity
     f = AttitudeFilter(kind, init_attitude_sigma_deg=1.0, realign_after=5, history_every=1, gravity_rate_tol=10.0)
     f.initialize(wrong, t=0.0)
-    obs = iter(tr.sun_obs(sigma=0.2 * DEG))
-    o = next(obs)
-    acc = tr.acc(sigma=0.02)
-    for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
-        f.predict(g, ti)
-        if i % 5 == 0:
-            f.update_gravity(acc[i], ti)
-        while o is not None and o.t <= ti:
-            f.update(o)
-            o = next(obs, None)
+    _spin_run(f, tr, tr.sun_obs(sigma=0.2 * DEG), tr.acc(sigma=0.02))
     hl = f.health
     assert hl["realignments"] == 1
     assert hl["sun_rejected"] >= 5
@@ -591,19 +595,6 @@ def test_overriding_the_gyro_noise_keeps_the_rest_of_the_imu_model():
     assert f.imu.gyro_scale_sigma == base.gyro_scale_sigma > 0 and f.imu.acc_noise == base.acc_noise
 
 
-def _spin_run(f, tr, obs, acc=None, every=5):
-    """Feed ``tr``'s gyro (and gravity every ``every`` samples) and ``obs`` (at their arrival)."""
-    obs = sorted(obs, key=lambda o: o.t_arrival)
-    k = 0
-    for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
-        f.predict(g, ti)
-        if acc is not None and i % every == 0:
-            f.update_gravity(acc[i], ti)
-        while k < len(obs) and obs[k].t_arrival <= ti:
-            f.update(obs[k])
-            k += 1
-
-
 def test_realignment_waits_for_two_rejected_observations_that_agree():
     """The 5th rejection in a row is a corrupted fix: realigning to it would be wrong; the next
     rejected (clean) one asks for a correction the corrupted one did not, and the one after
@@ -656,18 +647,21 @@ def test_roll_pitch_realignment_recovers_a_wrong_tilt():
 
 def test_a_start_from_late_observations_begins_at_their_time():
     """With every camera observation 200 ms late, the filter starts from the first ones at their
-    own time, the gyro samples since kept and propagated: no observation is too old, and the
-    state agrees with the on-time run's."""
-    tr = Truth(T=4.0, rate=200.0, seed=7)
-    acc = tr.acc(sigma=0.02)
+    own time, the gyro samples since kept and propagated: no observation is too old, and the run
+    is the on-time run (roll/pitch and sun fixes only, so both start from the same pair)."""
+    tr = Truth(T=4.0, rate=200.0, seed=7, arw=0.01 * DEG)
     late = tr.sun_obs(sigma=0.1 * DEG, latency=0.2)
+    for tk in np.arange(0.0, tr.t[-1] - 0.2, 0.1):
+        r, p, _ = Q.to_euler_zyx(tr.q(tk))
+        late.append(Observation(t=float(tk), kind="roll_pitch", z=np.array([float(r), float(p)]) + 0.1 * DEG,
+                                cov=np.eye(2) * (0.2 * DEG) ** 2, t_arrival=float(tk) + 0.2))
     now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
-    kw = {"kind": "ekf", "gravity_rate_tol": 10.0}
-    h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
-    h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
-    assert h1.health["too_old"] == 0 and h1.health["sun_accepted"] == len(late) - 1  # one starts it
-    assert h1.health["sun_accepted"] == h0.health["sun_accepted"]
-    # not identical: the late start takes the gravity sample of its arrival (turned back by the
-    # gyro) and not the first one; the two runs still agree to a tenth of their sigma
-    err = np.linalg.norm(att_err(h1.q_nb[-1], h0.q_nb[-1]))
-    assert err < 0.1 * np.sqrt(np.max(np.diag(h1.P[-1])[:3]))
+    h0 = run_filter(tr.t, tr.gyro, None, now, kind="ekf")
+    h1 = run_filter(tr.t, tr.gyro, None, late, kind="ekf")
+    assert h0.health["init_source"] == h1.health["init_source"] == "roll_pitch+sun"
+    assert h1.health["too_old"] == 0 and h1.health["delayed"] > 0
+    for kind in ("sun", "roll_pitch"):
+        assert h1.health[f"{kind}_accepted"] == h0.health[f"{kind}_accepted"]
+    err = att_err(h1.q_nb[-1], h0.q_nb[-1])
+    assert np.all(np.abs(err) < 1e-6 * np.sqrt(np.diag(h1.P[-1])[:3]))
+    assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)

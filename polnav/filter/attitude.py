@@ -150,6 +150,7 @@ from polnav.filter.models import (
     DOWN_NED,
     EulerModel,
     VectorModel,
+    as_vec3,
     gravity_model,
     heading_model,
     roll_pitch_model,
@@ -189,15 +190,7 @@ _KEYS = {k: (f"{k}_test_ratio", f"{k}_accepted", f"{k}_rejected") for k in ("sun
 
 
 def _vec3(v, name: str) -> np.ndarray:
-    if type(v) is np.ndarray and v.dtype == np.float64:
-        a = v
-    else:
-        try:
-            a = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise PolnavError(f"{name} must be a 3-vector of numbers, got {v!r}") from None
-    if a.shape != (3,):
-        raise PolnavError(f"{name} must be a 3-vector, got shape {a.shape}")
+    a = as_vec3(v, name)
     x, y, z = a.tolist()
     # x - x is 0.0 for a finite x and NaN for an infinite or NaN one
     if (x - x) + (y - y) + (z - z) != 0.0:
@@ -964,8 +957,9 @@ class AttitudeFilter:
             self.history.record_innovation(self._t, kind, y, S, nis, ratio, accepted)
         if kind in self._consecutive:
             if accepted:
-                self._consecutive[kind] = 0
-                self._realign_prev.pop(kind, None)
+                if self._consecutive[kind]:  # (a run of rejections ends)
+                    self._consecutive[kind] = 0
+                    self._realign_prev.pop(kind, None)
             else:
                 self._consecutive[kind] += 1
                 if self.realign_after > 0 and self._consecutive[kind] >= self.realign_after - 1:

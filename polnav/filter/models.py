@@ -36,6 +36,7 @@ from polnav.filter.quaternion import euler_zyx_s, rotate_inverse_s
 __all__ = [
     "EulerModel",
     "VectorModel",
+    "as_vec3",
     "gravity_model",
     "heading_model",
     "roll_pitch_model",
@@ -75,15 +76,22 @@ def tangent_basis(m) -> NDArray[np.float64]:
     return np.array((t1, t2)).T
 
 
-def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
-    """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``."""
+def as_vec3(v, label: str) -> NDArray[np.float64]:
+    """``v`` as a float64 array of shape (3,) (as given when it is one); errors name ``label``.
+    Finiteness is the caller's to check (on the floats it takes out anyway)."""
     if type(v) is not np.ndarray or v.dtype != np.float64:
         try:
             v = np.asarray(v, dtype=np.float64)
         except (TypeError, ValueError):
-            raise PolnavError(f"{model}: {what} must be a 3-vector of numbers, got {v!r}") from None
+            raise PolnavError(f"{label} must be a 3-vector of numbers, got {v!r}") from None
     if v.shape != (3,):
-        raise PolnavError(f"{model}: {what} must be a 3-vector, got shape {v.shape}")
+        raise PolnavError(f"{label} must be a 3-vector, got shape {v.shape}")
+    return v
+
+
+def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
+    """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``."""
+    v = as_vec3(v, f"{model}: {what}")
     x, y, z = v.tolist()
     n = math.sqrt(x * x + y * y + z * z)
     if not math.isfinite(n):
