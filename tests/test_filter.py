@@ -126,15 +126,27 @@ def test_initializes_from_the_first_sun_vector_and_gravity(kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_constant_gyro_bias_is_estimated_within_its_covariance(kind):
+@pytest.mark.parametrize("sensitivity", [False, True])
+def test_constant_gyro_bias_is_estimated_within_its_covariance(kind, sensitivity):
+    """A constant rate: the 6-state filter learns the bias; the 15-state one learns the rate
+    error ``(I + C) (omega - b_hat) - (omega - b)`` (at one constant rate the bias and the
+    sensitivity are not separable), within its covariance ``J P J.T``, ``J = [-(I + C), U]``."""
     imu = ImuNoise.preset("icm-42688-p")
     bias = np.full(3, 0.5 * DEG)
     tr = Truth(w=(0.1, -0.2, 0.3), bias=bias, arw=imu.gyro_noise, rate=200.0, T=40.0, seed=1)
     sig_sun = 0.2 * DEG
     obs = tr.sun_obs(every=0.1, sigma=sig_sun)
-    h = run_filter(tr.t, tr.gyro, tr.acc(sigma=0.02), obs, kind=kind, q_nb0=tr.q(0.0), imu=imu, record_every=10)
-    b_sig = np.sqrt(np.diag(h.P[-1])[3:])
-    err = h.gyro_bias[-1] - bias
+    h = run_filter(tr.t, tr.gyro, tr.acc(sigma=0.02), obs, kind=kind, q_nb0=tr.q(0.0), imu=imu, record_every=10,
+                   estimate_gyro_sensitivity=sensitivity)
+    if sensitivity:
+        c = np.linalg.inv(np.eye(3) + h.gyro_sensitivity[-1]) - np.eye(3)
+        u = tr.gyro[-1] - h.gyro_bias[-1]
+        err = (np.eye(3) + c) @ u - (tr.gyro[-1] - bias)
+        J = np.hstack([-(np.eye(3) + c), np.kron(np.eye(3), u[None, :])])
+        b_sig = np.sqrt(np.diag(J @ h.P[-1][3:, 3:] @ J.T))
+    else:
+        err = h.gyro_bias[-1] - bias
+        b_sig = np.sqrt(np.diag(h.P[-1])[3:6])
     assert np.all(np.abs(err) < 4 * b_sig), (err / DEG, b_sig / DEG)
     assert np.all(b_sig < 0.05 * DEG)  # it did learn: from the 1 deg/s prior to a few 0.01 deg/s
     a_sig = np.sqrt(np.diag(h.P[-1])[:3])
@@ -213,7 +225,9 @@ def test_both_filters_agree_within_their_covariances():
         d = att_err(he.q_nb[k], hu.q_nb[k])
         sig = np.sqrt(np.diag(he.P[k])[:3])
         assert np.all(np.abs(d) < 0.5 * sig), (k, d / DEG, sig / DEG)
-        assert np.all(np.abs(he.gyro_bias[k] - hu.gyro_bias[k]) < 0.5 * np.sqrt(np.diag(he.P[k])[3:]))
+        assert np.all(np.abs(he.gyro_bias[k] - hu.gyro_bias[k]) < 0.5 * np.sqrt(np.diag(he.P[k])[3:6]))
+        assert np.all(np.abs(he.gyro_sensitivity[k] - hu.gyro_sensitivity[k]).ravel()
+                      < 0.5 * np.sqrt(np.diag(he.P[k])[6:]))
         assert np.allclose(np.diag(he.P[k]), np.diag(hu.P[k]), rtol=0.3)
 
 
@@ -345,8 +359,9 @@ def test_gate_sigma_and_history_export():
     assert isinstance(h, FilterHistory)
     a = h.to_arrays()
     n = len(h)
-    assert a["t"].shape == (n,) and a["q_nb"].shape == (n, 4) and a["P"].shape == (n, 6, 6)
+    assert a["t"].shape == (n,) and a["q_nb"].shape == (n, 4) and a["P"].shape == (n, 15, 15)
     assert a["euler_deg"].shape == (n, 3) and a["gyro_bias"].shape == (n, 3)
+    assert a["gyro_sensitivity"].shape == (n, 3, 3)
     m = a["innov_t"].size
     assert a["innov"].shape == (m, 3) and a["test_ratio"].shape == (m,) and a["accepted"].dtype == bool
     assert set(a["innov_kind"]) == {"sun", "gravity"}
@@ -665,3 +680,66 @@ def test_a_start_from_late_observations_begins_at_their_time():
     err = att_err(h1.q_nb[-1], h0.q_nb[-1])
     assert np.all(np.abs(err) < 1e-6 * np.sqrt(np.diag(h1.P[-1])[:3]))
     assert np.allclose(h1.P[-1], h0.P[-1], rtol=1e-6, atol=1e-15)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_gyro_sensitivity_is_estimated_within_its_covariance(kind):
+    """A BMI088 (scale +-1 %, cross-axis +-1 %) over a 60 s simulated flight with sun and horizon
+    fixes: the correction C = (I + S)^-1 - I is learned (its error a fraction of the prior's)
+    and within 4 sigma of its covariance, element by element."""
+    from polnav.flightsim import (
+        BMI088,
+        roll_pitch_observations,
+        simulate_flight,
+        sun_observations,
+    )
+
+    fl = simulate_flight(60.0, 100.0, 0, imu=BMI088)
+    obs = list(sun_observations(fl, 10.0, seed=1)) + list(roll_pitch_observations(fl, 10.0, 0.25, seed=2))
+    h = run_filter(fl.t, fl.gyro_meas, fl.acc_meas, obs, kind=kind, imu="bmi088", record_every=100)
+    eye = np.eye(3)
+    c_true = np.linalg.inv(eye + fl.gyro_sensitivity_true) - eye
+    c_est = np.linalg.inv(eye + h.gyro_sensitivity[-1]) - eye
+    sig = np.sqrt(np.diag(h.P[-1])[6:]).reshape(3, 3)
+    assert np.all(np.abs(c_est - c_true) < 4 * sig), ((c_est - c_true) / sig)
+    assert np.sqrt(np.mean((c_est - c_true) ** 2)) < 0.3 * np.sqrt(np.mean(c_true**2))
+    assert np.all(sig < 0.5 * ImuNoise.preset("bmi088").gyro_scale_sigma)
+
+
+def test_the_six_state_filter_without_the_sensitivity():
+    tr = Truth(T=2.0)
+    for kw in ({"estimate_gyro_sensitivity": False}, {"imu": ImuNoise(gyro_noise=1e-4, gyro_bias_walk=1e-6)}):
+        f = AttitudeFilter(**kw)
+        assert not f.estimates_sensitivity
+        f.initialize(tr.q(0.0), t=0.0)
+        for ti, g in zip(tr.t[1:], tr.gyro[1:]):
+            f.predict(g, ti)
+        assert f.P.shape == (6, 6) and np.all(f.gyro_sensitivity == 0.0)
+    assert AttitudeFilter().estimates_sensitivity and AttitudeFilter().P.shape == (15, 15)
+
+
+def test_ekf_transition_matches_finite_differences_of_the_propagation():
+    """F's bias and sensitivity columns: the attitude error one step of propagation gives a
+    perturbed bias or correction, to first order (F takes J_r(w dt) as I: a relative error of
+    order |w dt|)."""
+    from polnav.filter.ekf import ErrorStateEKF
+
+    noise = ImuNoise.preset("bmi088")
+    omega, dt, eps = np.array([0.6, -0.4, 0.9]), 0.01, 1e-7
+    c0 = tuple(np.random.default_rng(3).uniform(-0.01, 0.01, 9))
+
+    def step(db=(0.0,) * 3, dc=(0.0,) * 9):
+        be = ErrorStateEKF(noise, 15)
+        be.reset((0.9, 0.1, -0.3, 0.2), [0.01, -0.02, 0.005], np.eye(15) * 1e-4, np.add(c0, dc))
+        be.b = be.b + db  # the truth's bias is b_hat + db
+        be.predict(omega, dt)
+        return be
+
+    ref = step()
+    F = ref.kf.F
+    for k in range(12):
+        d = np.zeros(12)
+        d[k] = eps
+        pert = step(d[:3], d[3:])
+        col = Q.to_rotvec(Q.multiply(Q.conjugate(np.array(ref.q)), np.array(pert.q))) / eps
+        assert np.linalg.norm(col - F[:3, 3 + k]) < np.linalg.norm(omega) * dt * np.linalg.norm(F[:3, 3 + k]), (k, col)

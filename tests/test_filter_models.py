@@ -171,3 +171,31 @@ def test_sensitivity_error_adds_rate_proportional_attitude_noise():
     assert np.allclose(extra[3:], 0.0) and np.allclose(extra[:3, 3:], 0.0)
     assert ImuNoise.from_datasheet(gyro_noise_dps_rthz=0.01, bias_walk_dps_rts=1e-3,
                                    gyro_scale_pct=0.5).gyro_scale_sigma == 0.005
+
+
+def test_discrete_q_of_the_sensitivity_states():
+    """15-state Q: the 6x6 block without the rate term, the sensitivity block a random walk
+    reaching gyro_scale_sigma in SENSITIVITY_WALK_S."""
+    from polnav.filter.imu_noise import SENSITIVITY_WALK_S
+
+    n = ImuNoise(gyro_noise=0.02, gyro_bias_walk=0.005, gyro_scale_sigma=0.01)
+    dt = 0.01
+    Q15 = n.discrete_q(dt, np.zeros((15, 15)))
+    assert np.allclose(Q15[:6, :6], n.discrete_q(dt), rtol=0, atol=0)
+    assert np.allclose(np.diag(Q15)[6:], 0.01**2 * dt / SENSITIVITY_WALK_S)
+    assert np.count_nonzero(Q15[6:, :6]) == 0 and np.count_nonzero(Q15[:6, 6:]) == 0
+
+
+def test_ukf_process_model_matches_the_scalar_quaternion_maths():
+    """The vectorized sigma-point propagation against mul_s / exp_s / log_s point by point,
+    with zero, tiny, near-pi and sign-flipping rotations."""
+    from polnav.filter.ukf import _process_rotvec
+
+    rng = np.random.default_rng(0)
+    a = np.vstack([rng.normal(size=(20, 3)) * 0.2, np.zeros((1, 3)), [[1e-12, 0, 0]], [[0.999 * math.pi, 0, 0]]])
+    v = np.vstack([rng.normal(size=(20, 3)) * 0.02, np.zeros((1, 3)), [[0, 0, 0]], [[0.3, 0.0, 0.0]]])
+    dq_conj = Q.conjugate_s(Q.normalize_s((0.98, 0.1, -0.15, 0.05)))
+    got = _process_rotvec(dq_conj, a, v)
+    for ai, vi, gi in zip(a, v, got):
+        ref = Q.log_s(Q.mul_s(Q.mul_s(dq_conj, Q.exp_s(*ai)), Q.exp_s(*vi)))
+        assert np.allclose(gi, ref, atol=1e-12), (ai, vi, gi, ref)

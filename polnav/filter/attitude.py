@@ -10,8 +10,12 @@ Two backends share the process noise (:mod:`polnav.filter.imu_noise`) and the me
 (:mod:`polnav.filter.models`): ``kind="ekf"``, a multiplicative error-state EKF on filterpy's
 ``ExtendedKalmanFilter`` (:mod:`polnav.filter.ekf`), and ``kind="ukf"``, an USQUE-style unscented
 filter on filterpy's ``UnscentedKalmanFilter`` (:mod:`polnav.filter.ukf`). Both use the right
-(body-frame) error ``q = q_hat (x) Exp(dtheta)``, with the error state ``[dtheta, dbias]`` and
-its 6x6 covariance ``P``.
+(body-frame) error ``q = q_hat (x) Exp(dtheta)``, with the error state ``[dtheta, dbias, dC]``
+and its 15x15 covariance ``P``: ``C`` is the gyro correction, the body rate being
+``(I + C) (omega_measured - bias)``, which takes out the gyro's sensitivity error (scale factor
+and cross-axis, :attr:`AttitudeFilter.gyro_sensitivity`); with ``estimate_gyro_sensitivity=False``
+(or an IMU whose sensitivity sigma is 0) the state is ``[dtheta, dbias]`` (6x6) and the
+sensitivity error is process noise instead (:mod:`polnav.filter.imu_noise`).
 
 Behaviour (all counted in :attr:`AttitudeFilter.health`):
 
@@ -143,6 +147,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from polnav.errors import PolnavError
+from polnav.filter.backend import corrected_rate_s
 from polnav.filter.ekf import ErrorStateEKF
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import DEFAULT_IMU, G0, ImuNoise
@@ -248,6 +253,9 @@ class AttitudeFilter:
       override its figures.
     - ``init_attitude_sigma_deg`` (5), ``init_bias_sigma_deg_s`` (1, the BMI088's zero-rate
       offset; ICM-42688-P: 0.5): the initial standard deviations, per axis.
+    - ``estimate_gyro_sensitivity`` (True): estimate the gyro's scale-factor and cross-axis
+      error (9 states, initial sigma the IMU's ``gyro_scale_sigma`` per element) rather than
+      cover it with process noise; False: the 6-state filter, a fifth faster.
     - ``gate_probability`` (0.9999) or ``gate_sigma``: the innovation gate (module docstring).
     - ``realign_after`` (10, at least 2 to realign): consecutive rejected sun / heading /
       roll-pitch / mag observations before a realignment, which the last two must agree on
@@ -277,6 +285,7 @@ class AttitudeFilter:
         gyro_bias_walk: float | None = None,
         init_attitude_sigma_deg: float = 5.0,
         init_bias_sigma_deg_s: float = 1.0,
+        estimate_gyro_sensitivity: bool = True,
         gate_probability: float = 0.9999,
         gate_sigma: float | None = None,
         realign_after: int = 10,
@@ -312,10 +321,13 @@ class AttitudeFilter:
                 source=f"user, over {imu.source}",
             )
         self.imu = imu
+        #: whether the gyro's sensitivity is estimated (15 states) or process noise (6)
+        self.estimates_sensitivity = bool(estimate_gyro_sensitivity) and imu.gyro_scale_sigma > 0
+        n = 15 if self.estimates_sensitivity else 6
         if kind == "ekf":
-            self._be = ErrorStateEKF(imu)
+            self._be = ErrorStateEKF(imu, n)
         elif kind == "ukf":
-            self._be = UsqueUKF(imu, alpha=ukf_alpha, beta=ukf_beta, kappa=ukf_kappa)
+            self._be = UsqueUKF(imu, alpha=ukf_alpha, beta=ukf_beta, kappa=ukf_kappa, n=n)
         else:
             raise PolnavError(f"kind must be 'ekf' or 'ukf', got {kind!r}")
         self.kind = kind
@@ -448,8 +460,16 @@ class AttitudeFilter:
         return np.array(self._be.b)
 
     @property
+    def gyro_sensitivity(self) -> np.ndarray:
+        """Estimated gyro sensitivity error ``S`` (3x3; ``omega_measured = (I + S) omega_true +
+        bias``: scale factors on the diagonal, cross-axis terms off it), ``(I + C)^-1 - I``; zero
+        when not estimated."""
+        return np.linalg.inv(np.eye(3) + np.reshape(self._be.c, (3, 3))) - np.eye(3)
+
+    @property
     def P(self) -> np.ndarray:
-        """6x6 covariance of ``[dtheta (rad, body frame), dbias (rad/s)]``."""
+        """Covariance of ``[dtheta (rad, body frame), dbias (rad/s), dC]`` (15x15; ``dC`` the
+        gyro correction row-major), or of ``[dtheta, dbias]`` (6x6) without the sensitivity."""
         return np.array(self._be.P)
 
     @property
@@ -484,7 +504,8 @@ class AttitudeFilter:
         self._start(q, b, s, None if t is None else _time(t), "given")
 
     def _start(self, q, b, att_sigma: float, t: float | None, source: str) -> None:
-        P = np.diag([att_sigma**2] * 3 + [self.init_bias_sigma**2] * 3)
+        P = np.diag([att_sigma**2] * 3 + [self.init_bias_sigma**2] * 3
+                    + [self.imu.gyro_scale_sigma**2] * (self._be.n - 6))
         self._be.reset(q, b, P)
         self.initialized = True
         self._health["initialized"] = True
@@ -604,7 +625,7 @@ class AttitudeFilter:
         self._n_predict += 1
         if self.history_every > 0 and self._n_predict % self.history_every == 0:
             be = self._be
-            self.history.record_state(t, be.q, be.b, be.P)
+            self.history.record_state(t, be.q, be.b, be.P, be.c)
 
     def _propagate(self, w: np.ndarray, t: float) -> None:
         dq = self._be.predict(w, t - self._t)
@@ -733,7 +754,7 @@ class AttitudeFilter:
         p, q, r = float(Pb[0, 0]), float(Pb[1, 1]), float(Pb[0, 1])
         sb2 = 0.5 * (p + q) + math.sqrt(0.25 * (p - q) ** 2 + r * r)
         if self.gravity_airspeed_bias_corrected:
-            wx, wy, wz = float(w[0]) - b[0], float(w[1]) - b[1], float(w[2]) - b[2]
+            wx, wy, wz = corrected_rate_s(w, b, self._be.c)
         else:
             wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
             sb2 += float(b[1]) ** 2 + float(b[2]) ** 2
@@ -868,7 +889,7 @@ class AttitudeFilter:
             ve_k, vc_k = self.gravity_airspeed_sigma, V
         if gav is None:
             W, (mx, my, mz), s2, t_next = 1.0, (ax, ay, az), 0.0, t + self.gravity_fuse_every
-            wb = tuple(float(self._last_gyro[i]) - self._be.b[i] for i in range(3))
+            wb = corrected_rate_s(self._last_gyro, self._be.b, self._be.c)
             fast, v2 = (ax, ay, az), 0.0
             ve, vc = ve_k, vc_k
         else:
@@ -912,7 +933,7 @@ class AttitudeFilter:
             else:
                 # the bias error across the average (a bias along it does not tilt it)
                 Tb = tangent_basis((mx / n, my / n, mz / n))
-                sb2 = float(np.linalg.eigvalsh(Tb.T @ self._be.P[3:, 3:] @ Tb)[-1])
+                sb2 = float(np.linalg.eigvalsh(Tb.T @ self._be.P[3:6, 3:6] @ Tb)[-1])
                 # a sustained turn at the average rate wbar: the coordinated-turn tilt
                 # atan(ve wbar / g) (ve: the average over the samples of V = gravity_sigma g /
                 # gravity_rate_tol, the block mode's, for an uncompensated sample and of the
@@ -1010,7 +1031,7 @@ class AttitudeFilter:
         P[:3, :] = 0.0
         P[:, :3] = 0.0
         P[0, 0] = P[1, 1] = P[2, 2] = self.init_attitude_sigma**2
-        be.reset(qn, be.b, P)
+        be.reset(qn, be.b, P, be.c)
         self._health["realignments"] += 1
         self._events.clear()
         self._push_event(self._t, None)

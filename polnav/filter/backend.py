@@ -1,8 +1,11 @@
 """What the two filter backends share: the nominal state around which filterpy holds the error.
 
-The nominal attitude ``q`` (scalar-first tuple, body FRD to NED) and gyro bias ``b`` (rad/s);
-filterpy's ``kf.x`` is the error ``[dtheta, dbias]`` (zero between steps) and ``kf.P`` its 6x6
-covariance, with the right (body-frame) error ``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``.
+The nominal attitude ``q`` (scalar-first tuple, body FRD to NED), gyro bias ``b`` (rad/s) and,
+with the sensitivity estimated, the gyro correction ``c`` (the 3x3 matrix ``C`` row-major, a
+9-tuple): the bias-corrected body rate is ``w = (I + C) (omega_measured - b)``. filterpy's ``kf.x``
+is the error ``[dtheta, dbias(, dC)]`` (zero between steps) and ``kf.P`` its covariance, 6x6 or
+15x15, with the right (body-frame) error ``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``,
+``C = C_hat + dC``.
 """
 
 from __future__ import annotations
@@ -11,59 +14,91 @@ import numpy as np
 
 from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
-__all__ = ["NominalState"]
+__all__ = ["NominalState", "corrected_rate_s", "zero_error"]
 
-#: filterpy's error state between steps (read-only and shared: filterpy replaces ``x`` at every
-#: predict and update, never writes it in place)
-ZERO_ERROR = np.zeros(6)
-ZERO_ERROR.flags.writeable = False
+#: the gyro correction of an ideal gyro (``C = 0``)
+C_ZERO = (0.0,) * 9
+
+#: filterpy's error state between steps, per length (read-only and shared: filterpy replaces
+#: ``x`` at every predict and update, never writes it in place)
+_ZERO_ERRORS = {n: np.zeros(n) for n in (6, 15)}
+for _z in _ZERO_ERRORS.values():
+    _z.flags.writeable = False
+
+
+def zero_error(n: int) -> np.ndarray:
+    """The read-only zero error state of length ``n`` (6 or 15)."""
+    return _ZERO_ERRORS[n]
+
+
+def corrected_rate_s(omega, b, c) -> tuple[float, float, float]:
+    """``(I + C) (omega - b)`` on floats: the body rate from a gyro sample (rad/s)."""
+    ux, uy, uz = float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2]
+    if c is C_ZERO:
+        return ux, uy, uz
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = c
+    return (ux + c0 * ux + c1 * uy + c2 * uz,
+            uy + c3 * ux + c4 * uy + c5 * uz,
+            uz + c6 * ux + c7 * uy + c8 * uz)
 
 
 class NominalState:
-    """Nominal ``q``, ``b`` and filterpy's ``kf`` (set by the subclass): state snapshots for
-    delayed fusion, undo of a gated update, and the error injection after an update."""
+    """Nominal ``q``, ``b``, ``c`` and filterpy's ``kf`` (set by the subclass): state snapshots
+    for delayed fusion, undo of a gated update, and the error injection after an update.
+    ``n``: the error state's length, 6 (attitude and bias) or 15 (and the gyro correction)."""
 
     kf: object
 
-    def __init__(self) -> None:
+    def __init__(self, n: int = 6) -> None:
+        if n not in _ZERO_ERRORS:
+            raise ValueError(f"the error state has 6 or 15 components, not {n}")
+        self.n = n
+        self.zero = _ZERO_ERRORS[n]
         self.q = (1.0, 0.0, 0.0, 0.0)
         self.b = np.zeros(3)
+        self.c = C_ZERO
         self._saved = None
 
     @property
     def P(self) -> np.ndarray:
         return self.kf.P
 
-    def reset(self, q, b, P) -> None:
+    def reset(self, q, b, P, c=None) -> None:
         self.q = normalize_s(tuple(float(v) for v in q))
         self.b = np.array(b, dtype=np.float64)
+        self.c = C_ZERO if c is None or self.n == 6 else tuple(float(v) for v in c)
         self.kf.P = np.array(P, dtype=np.float64)
-        self.kf.x = ZERO_ERROR
+        self.kf.x = self.zero
 
     # ``b`` and ``kf.P`` are never written in place (filterpy and the backends replace them with
     # new arrays at every predict / update / reset), so a snapshot shares them without copying.
     def get_state(self):
-        return (self.q, self.b, self.kf.P)
+        return (self.q, self.b, self.c, self.kf.P)
 
     def set_state(self, s) -> None:
-        self.q, self.b, self.kf.P = s
-        self.kf.x = ZERO_ERROR
+        self.q, self.b, self.c, self.kf.P = s
+        self.kf.x = self.zero
 
     def _save(self) -> None:
         """Remember the state before an update (:meth:`restore` undoes it)."""
-        self._saved = (self.q, self.b, self.kf.P)
+        self._saved = (self.q, self.b, self.c, self.kf.P)
 
     def restore(self) -> None:
         """Undo the last update."""
-        self.q, self.b, P = self._saved
+        self.q, self.b, self.c, P = self._saved
         self.kf.P = P
-        self.kf.x = ZERO_ERROR
+        self.kf.x = self.zero
 
     def _inject(self) -> None:
         """Move the error ``kf.x`` into the nominal state and reset it to zero."""
-        x0, x1, x2, x3, x4, x5 = self.kf.x.tolist()
+        x = self.kf.x.tolist()
+        x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
         if x0 != 0.0 or x1 != 0.0 or x2 != 0.0:
             self.q = normalize_s(mul_s(self.q, exp_s(x0, x1, x2)))
         b0, b1, b2 = self.b.tolist()
         self.b = np.array((b0 + x3, b1 + x4, b2 + x5))
-        self.kf.x = ZERO_ERROR
+        if self.n == 15:
+            c0, c1, c2, c3, c4, c5, c6, c7, c8 = self.c
+            self.c = (c0 + x[6], c1 + x[7], c2 + x[8], c3 + x[9], c4 + x[10], c5 + x[11], c6 + x[12], c7 + x[13],
+                      c8 + x[14])
+        self.kf.x = self.zero

@@ -1,15 +1,18 @@
 """Multiplicative (error-state) EKF on :class:`filterpy.kalman.ExtendedKalmanFilter`.
 
-Nominal state: the attitude ``q_nb`` (scalar-first Hamilton, body FRD to NED) and the gyro bias
-``b`` (rad/s). filterpy holds the error state ``x = [dtheta (3), dbias (3)]`` (``dim_x=6``) and
-its covariance ``P``. Error convention: right (body-frame) attitude error
-``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``.
+Nominal state: the attitude ``q_nb`` (scalar-first Hamilton, body FRD to NED), the gyro bias
+``b`` (rad/s) and, when estimated, the gyro correction ``C`` (:mod:`polnav.filter.backend`).
+filterpy holds the error state ``x = [dtheta (3), dbias (3)(, dC (9))]`` (``dim_x`` 6 or 15)
+and its covariance ``P``. Error convention: right (body-frame) attitude error
+``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``, ``C = C_hat + dC``.
 
-Propagation over ``dt`` with the bias-corrected rate ``w = omega - b_hat`` (constant over the
-step, integrated exactly: ``q_hat <- q_hat (x) Exp(w dt)``)::
+Propagation over ``dt`` with the corrected rate ``w = (I + C_hat) u``, ``u = omega - b_hat``
+(constant over the step, integrated exactly: ``q_hat <- q_hat (x) Exp(w dt)``); the rate error
+is ``dw = dC u - (I + C_hat) dbias``, so::
 
-    Phi = [[Exp(-w dt), -dt I],      Exp(-w dt) = R(w dt).T as a matrix
-           [0,           I   ]]      (the exact -J_r(w dt) dt is taken as -dt I)
+    Phi = [[Exp(-w dt), -dt (I + C_hat), dt U],    Exp(-w dt) = R(w dt).T as a matrix
+           [0,           I,              0   ],    U = the 3x9 of dC -> dC u (row i: u at 3i..3i+2)
+           [0,           0,              I   ]]    (the exact J_r(w dt) dt is taken as dt I)
 
 and ``Q`` from :meth:`polnav.filter.imu_noise.ImuNoise.discrete_q`. After each update the
 error ``dtheta`` is injected into ``q_hat`` (and ``dbias`` into ``b_hat``) and reset to zero;
@@ -23,16 +26,22 @@ import math
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from polnav.filter.backend import ZERO_ERROR, NominalState
+from polnav.filter.backend import NominalState
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import exp_s, inverse_matrix_s, mul_s, normalize_s
 
 __all__ = ["ErrorStateEKF"]
 
-#: the flat indices of the attitude block F[:3, :3] of the 6x6 F
-_F_ROT = np.array((0, 1, 2, 6, 7, 8, 12, 13, 14))
-#: the flat indices of the attitude columns H[:, :3] of a 2x6 H
-_H2_ATT = np.array((0, 1, 2, 6, 7, 8))
+
+def _flat(n: int, cells) -> np.ndarray:
+    """The flat indices of the ``(row, column)`` cells of an n-column matrix."""
+    return np.array([r * n + c for r, c in cells])
+
+
+#: the cells of F's attitude rows: the attitude block, the bias block, the sensitivity block
+_ROT = [(i, j) for i in range(3) for j in range(3)]
+_BIAS = [(i, 3 + j) for i in range(3) for j in range(3)]
+_SENS = [(i, 6 + 3 * i + j) for i in range(3) for j in range(3)]
 
 
 class _ErrorStateKF(ExtendedKalmanFilter):
@@ -52,17 +61,21 @@ class ErrorStateEKF(NominalState):
 
     kind = "ekf"
 
-    def __init__(self, noise: ImuNoise) -> None:
-        super().__init__()
+    def __init__(self, noise: ImuNoise, n: int = 6) -> None:
+        super().__init__(n)
         self.noise = noise
-        self.kf = _ErrorStateKF(dim_x=6, dim_z=2)
-        self.kf.x = ZERO_ERROR
-        self._F = np.eye(6)
+        self.kf = _ErrorStateKF(dim_x=n, dim_z=2)
+        self.kf.x = self.zero
+        self._F = np.eye(n)
         self._F_flat = self._F.reshape(-1)  # a view
-        self._F_dt = 0.0  # the dt of F's bias block (-dt I)
-        self._Q = np.zeros((6, 6))
-        self._H = {d: np.zeros((d, 6)) for d in (1, 2, 3)}
+        self._F_rot = _flat(n, _ROT)
+        self._F_all = _flat(n, _ROT + _BIAS + _SENS)  # the 15-state F's attitude rows
+        self._F_dt = 0.0  # the dt of the 6-state F's bias block (-dt I)
+        self._Q = np.zeros((n, n))
+        self._Q_dt = 0.0  # the dt of the sensitivity block of Q
+        self._H = {d: np.zeros((d, n)) for d in (1, 2, 3)}
         self._H2_flat = self._H[2].reshape(-1)  # a view
+        self._H2_att = _flat(n, [(i, j) for i in range(2) for j in range(3)])
 
     # -- propagation ------------------------------------------------------------------------
     def predict(self, omega, dt: float):
@@ -70,19 +83,31 @@ class ErrorStateEKF(NominalState):
         Returns the step's body rotation ``Exp(w dt)`` (a quaternion tuple)."""
         ox, oy, oz = omega.tolist() if type(omega) is np.ndarray else (float(v) for v in omega)
         bx, by, bz = self.b.tolist()
-        wx = (ox - bx) * dt
-        wy = (oy - by) * dt
-        wz = (oz - bz) * dt
-        dq = exp_s(wx, wy, wz)
-        self.q = normalize_s(mul_s(self.q, dq))
+        ux, uy, uz = (ox - bx) * dt, (oy - by) * dt, (oz - bz) * dt  # u dt
         F = self._F
-        self._F_flat.put(_F_ROT, inverse_matrix_s(dq))  # Exp(-w dt) as a matrix
-        if dt != self._F_dt:
-            F[0, 3] = F[1, 4] = F[2, 5] = -dt
-            self._F_dt = dt
         kf = self.kf
+        if self.n == 6:
+            dq = exp_s(ux, uy, uz)
+            self._F_flat.put(self._F_rot, inverse_matrix_s(dq))  # Exp(-w dt) as a matrix
+            if dt != self._F_dt:
+                F[0, 3] = F[1, 4] = F[2, 5] = -dt
+                self._F_dt = dt
+            kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(ux * ux + uy * uy + uz * uz) / dt)
+        else:
+            # corrected_rate_s inlined: w dt = (I + C) u dt
+            c0, c1, c2, c3, c4, c5, c6, c7, c8 = self.c
+            dq = exp_s(ux + c0 * ux + c1 * uy + c2 * uz, uy + c3 * ux + c4 * uy + c5 * uz,
+                       uz + c6 * ux + c7 * uy + c8 * uz)
+            m = -dt
+            self._F_flat.put(self._F_all, inverse_matrix_s(dq) + (
+                m * (1.0 + c0), m * c1, m * c2, m * c3, m * (1.0 + c4), m * c5, m * c6, m * c7, m * (1.0 + c8),
+                ux, uy, uz, ux, uy, uz, ux, uy, uz))
+            if dt != self._Q_dt:
+                self.noise.discrete_q(dt, self._Q)
+                self._Q_dt = dt
+            kf.Q = self._Q
+        self.q = normalize_s(mul_s(self.q, dq))
         kf.F = F
-        kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(wx * wx + wy * wy + wz * wz) / dt)
         # filterpy: P = F P F.T + Q (x stays zero)
         kf.predict()
         return dq
@@ -92,12 +117,12 @@ class ErrorStateEKF(NominalState):
         """Fuse ``model``; returns ``(nis, y, S)``. The state is updated and the error injected;
         call :meth:`restore` to undo (a rejected measurement)."""
         kf = self.kf
-        self._saved = (self.q, self.b, kf.P)  # self._save(), inlined
+        self._saved = (self.q, self.b, self.c, kf.P)  # self._save(), inlined
         H = self._H[model.dim]  # the bias columns stay zero
         if model.kind == "vector":  # H[:, :3] = T.T from the model's tangent rows (floats)
             h = model.predict(self.q)
             t1, t2 = model._t
-            self._H2_flat.put(_H2_ATT, t1 + t2)
+            self._H2_flat.put(self._H2_att, t1 + t2)
         else:
             h, H3 = model.predict_and_jacobian(self.q)
             H[:, :3] = H3

@@ -3,8 +3,10 @@
 Two tables, each exported to numpy arrays by :meth:`FilterHistory.to_arrays`:
 
 - **states**, one row per recorded propagation step: ``t`` (s), ``q_nb`` (scalar-first, body FRD
-  to NED), ``euler_deg`` (roll, pitch, yaw; ZYX), ``gyro_bias`` (rad/s, body), ``P`` (6x6
-  covariance of ``[dtheta, dbias]``, right/body-frame attitude error);
+  to NED), ``euler_deg`` (roll, pitch, yaw; ZYX), ``gyro_bias`` (rad/s, body),
+  ``gyro_sensitivity`` (3x3, :attr:`polnav.filter.AttitudeFilter.gyro_sensitivity`; zero when not
+  estimated), ``P`` (15x15 covariance of ``[dtheta, dbias, dC]``, or 6x6 of ``[dtheta, dbias]``,
+  right/body-frame attitude error);
 - **innovations**, one row per live measurement update (accepted or rejected): ``innov_t``
   (measurement time), ``innov_kind``, ``innov`` (the residual in the model's measurement space,
   padded with NaN to 3: the 2-D tangent-plane residual for vectors, radians for angles),
@@ -31,7 +33,7 @@ class FilterHistory:
     """Rows appended by :class:`polnav.filter.AttitudeFilter`; read them with :meth:`to_arrays`
     or the attributes of the same names (arrays, built on first access after a change)."""
 
-    STATE_KEYS = ("t", "q_nb", "euler_deg", "gyro_bias", "P")
+    STATE_KEYS = ("t", "q_nb", "euler_deg", "gyro_bias", "gyro_sensitivity", "P")
     INNOV_KEYS = ("innov_t", "innov_kind", "innov", "innov_var", "nis", "test_ratio", "accepted")
 
     def __init__(self) -> None:
@@ -43,12 +45,14 @@ class FilterHistory:
     def __len__(self) -> int:
         return len(self._rows["t"])
 
-    def record_state(self, t: float, q, b, P) -> None:
+    def record_state(self, t: float, q, b, P, c=(0.0,) * 9) -> None:
+        """A state row; ``c``: the gyro correction ``C`` (row-major 9-tuple)."""
         r = self._rows
         r["t"].append(t)
         r["q_nb"].append(tuple(q))
         r["euler_deg"].append(tuple(math.degrees(a) for a in euler_zyx_s(q)))
         r["gyro_bias"].append(tuple(b))
+        r["gyro_sensitivity"].append(c)
         r["P"].append(np.array(P, copy=True))
         self._cache = None
 
@@ -73,10 +77,14 @@ class FilterHistory:
         """All columns as numpy arrays (``innov_kind`` as a string array)."""
         if self._cache is None:
             r = self._rows
-            shapes = {"q_nb": (0, 4), "euler_deg": (0, 3), "gyro_bias": (0, 3), "P": (0, 6, 6), "innov": (0, 3), "innov_var": (0, 3)}
+            shapes = {"q_nb": (0, 4), "euler_deg": (0, 3), "gyro_bias": (0, 3), "gyro_sensitivity": (0, 3, 3),
+                      "P": (0, 6, 6), "innov": (0, 3), "innov_var": (0, 3)}
             out = {}
             for k, v in r.items():
-                if k == "innov_kind":
+                if k == "gyro_sensitivity" and v:  # S = (I + C)^-1 - I
+                    eye = np.eye(3)
+                    out[k] = np.linalg.inv(eye + np.array(v, dtype=np.float64).reshape(-1, 3, 3)) - eye
+                elif k == "innov_kind":
                     out[k] = np.array(v, dtype=str)
                 elif k == "accepted":
                     out[k] = np.array(v, dtype=bool)

@@ -26,6 +26,14 @@ fraction): they turn a rate ``|w|`` into an error rate ``gyro_scale_sigma |w|`` 
 ``gyro_scale_sigma |w| sqrt(SCALE_TAU_S)``, i.e. ``Q_tt += (gyro_scale_sigma |w|)^2 dt SCALE_TAU_S``.
 A hand-held IMU turning at 25 rad/s (BROAD) with a 1 % sensitivity error drifts 0.25 rad/s: the
 datasheet noise alone would make every sun fix after such a turn look like an outlier.
+
+With the sensitivity estimated (the 15-state filter, error ``[dtheta, dbias, dC]``, ``dC`` the
+gyro correction ``C`` of :mod:`polnav.filter.backend` row-major) that term is left out: the error
+is a state, of prior standard deviation ``gyro_scale_sigma`` per element of ``C`` (so that the
+error rate ``dC w`` has the per-axis sigma ``gyro_scale_sigma |w|`` of the white form), and it
+drifts as a random walk (temperature) that reaches that sigma in ``SENSITIVITY_WALK_S``:
+``Q_CC = gyro_scale_sigma^2 / SENSITIVITY_WALK_S dt I``. (Its couplings into ``Q_tt`` and
+``Q_tC``, of order ``|w|^2 Q_CC dt^2``, are below 1e-6 of ``Q_tt`` and left out.)
 """
 
 from __future__ import annotations
@@ -45,6 +53,9 @@ G0 = 9.80665
 #: Correlation time (s) over which a sensitivity error is taken to act (about the time between
 #: absolute fixes, and the time a manoeuvre lasts).
 SCALE_TAU_S = 1.0
+#: Time (s) in which the estimated sensitivity's random walk reaches its prior sigma (a
+#: temperature drift over minutes).
+SENSITIVITY_WALK_S = 600.0
 
 
 @dataclass(frozen=True)
@@ -116,8 +127,10 @@ class ImuNoise:
 
     def discrete_q(self, dt: float, out: NDArray[np.float64] | None = None,
                    rate_rad_s: float = 0.0) -> NDArray[np.float64]:
-        """6x6 discrete process noise of ``[dtheta, dbias]`` over ``dt`` seconds at the turn rate
-        ``rate_rad_s`` (see the module docstring). ``out``: a 6x6 array to fill (no allocation)."""
+        """Discrete process noise of ``[dtheta, dbias]`` (6x6) over ``dt`` seconds at the turn rate
+        ``rate_rad_s`` (see the module docstring), or of ``[dtheta, dbias, dC]`` when ``out`` is
+        15x15 (give ``rate_rad_s=0``: the sensitivity is a state). ``out``: an array to fill (no
+        allocation; entries not named above are left as they are)."""
         if out is None:
             out = np.zeros((6, 6))
         g2 = self.gyro_noise * self.gyro_noise
@@ -131,6 +144,10 @@ class ImuNoise:
             out[i, i + 3] = qtb
             out[i + 3, i] = qtb
             out[i + 3, i + 3] = qbb
+        if len(out) == 15:
+            qcc = self.gyro_scale_sigma * self.gyro_scale_sigma / SENSITIVITY_WALK_S * dt
+            for i in range(6, 15):
+                out[i, i] = qcc
         return out
 
 

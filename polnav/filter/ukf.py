@@ -1,17 +1,19 @@
 """Unscented attitude filter in the USQUE style on :class:`filterpy.kalman.UnscentedKalmanFilter`.
 
-Nominal state: ``q_nb`` (scalar-first Hamilton, body FRD to NED) and the gyro bias ``b``. The
-filterpy state is the 6-vector error ``x = [dtheta, dbias]`` about the nominal, with the same
-right (body-frame) convention as the EKF, ``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``,
-so filterpy's state length equals the covariance size. Sigma points come from
-``MerweScaledSigmaPoints(6, alpha, beta, kappa)``; they are errors about the nominal (the chart is
-the rotation vector), which keeps the weighted mean (Merwe's first weight is negative) a linear
-average in the tangent space, where it is well defined:
+Nominal state: ``q_nb`` (scalar-first Hamilton, body FRD to NED), the gyro bias ``b`` and, when
+estimated, the gyro correction ``C`` (:mod:`polnav.filter.backend`). The filterpy state is the
+error ``x = [dtheta, dbias(, dC)]`` (6 or 15) about the nominal, with the same right
+(body-frame) convention as the EKF, ``q = q_hat (x) Exp(dtheta)``, ``b = b_hat + dbias``,
+``C = C_hat + dC``, so filterpy's state length equals the covariance size. Sigma points come
+from ``MerweScaledSigmaPoints(n, alpha, beta, kappa)``; they are errors about the nominal (the
+chart is the rotation vector), which keeps the weighted mean (Merwe's first weight is negative)
+a linear average in the tangent space, where it is well defined:
 
-- ``fx`` (process): sigma point ``(dtheta_i, dbias_i)`` -> the attitude ``Exp(dtheta_i)`` relative
-  to ``q_hat`` propagated with its own bias, expressed relative to the propagated nominal
-  ``q_hat (x) Exp(w dt)`` (``w = omega - b_hat``):
-  ``dtheta_i' = Log(Exp(-w dt) (x) Exp(dtheta_i) (x) Exp((w - dbias_i) dt))``;
+- ``fx`` (process, all sigma points at once): sigma point ``(dtheta_i, dbias_i, dC_i)`` -> the
+  attitude ``Exp(dtheta_i)`` relative to ``q_hat`` propagated with its own bias and correction,
+  expressed relative to the propagated nominal ``q_hat (x) Exp(w dt)`` (``w = (I + C_hat) u``,
+  ``u = omega - b_hat``): with ``w_i = (I + C_hat + dC_i) (u - dbias_i)``,
+  ``dtheta_i' = Log(Exp(-w dt) (x) Exp(dtheta_i) (x) Exp(w_i dt))``;
 - ``x_mean_fn`` / ``residual_x`` / ``state_add``: the weighted mean, difference and sum in the
   chart (rotation-vector part wrapped to norm <= pi);
 - ``hx``: for Euler models, the model of :mod:`polnav.filter.models` at
@@ -33,9 +35,9 @@ import math
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from polnav.filter.backend import NominalState
+from polnav.filter.backend import NominalState, corrected_rate_s
 from polnav.filter.imu_noise import ImuNoise
-from polnav.filter.quaternion import conjugate_s, exp_s, log_s, mul_s, normalize_s
+from polnav.filter.quaternion import conjugate_s, exp_s, mul_s, normalize_s
 
 __all__ = ["UsqueUKF"]
 
@@ -89,6 +91,49 @@ def _unscented_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_
     if noise_cov is not None:
         P = P + noise_cov
     return x, P
+
+
+#: the Hamilton product as a tensor: ``(p (x) q)_i = sum_jk _HAMILTON[i, j, k] p_j q_k``
+_HAMILTON = np.zeros((4, 4, 4))
+for _i, _j, _k, _s in ((0, 0, 0, 1), (0, 1, 1, -1), (0, 2, 2, -1), (0, 3, 3, -1),
+                       (1, 0, 1, 1), (1, 1, 0, 1), (1, 2, 3, 1), (1, 3, 2, -1),
+                       (2, 0, 2, 1), (2, 1, 3, -1), (2, 2, 0, 1), (2, 3, 1, 1),
+                       (3, 0, 3, 1), (3, 1, 2, 1), (3, 2, 1, -1), (3, 3, 0, 1)):
+    _HAMILTON[_i, _j, _k] = _s
+
+
+def _exp_columns(v):
+    """``Exp(v_i)`` of the rows of ``v`` (k x 3) as the columns of a 4 x k array."""
+    vt = v.T
+    th2 = np.einsum("ik,ik->k", vt, vt)
+    th = np.sqrt(th2)
+    small = th < 1e-8
+    k = np.where(small, 0.5 - th2 / 48.0, np.sin(0.5 * th) / np.where(small, 1.0, th))
+    out = np.empty((4, v.shape[0]))
+    out[0] = np.cos(0.5 * th)
+    out[1:] = k * vt
+    return out
+
+
+def _log_columns(q):
+    """``Log`` of the unit quaternions in the columns of ``q`` (4 x k) as the rows of a k x 3
+    array (norm <= pi: the canonical sign)."""
+    w, xyz = q[0], q[1:]
+    s = np.sqrt(np.einsum("ik,ik->k", xyz, xyz))
+    small = s < 1e-8
+    sgn = np.where(w < 0, -1.0, 1.0)
+    th = 2.0 * np.arctan2(s, sgn * w)
+    # small angles: 2 / w (w is about +-1 there); else sgn * th / s
+    k = np.where(small, 2.0 / np.where(w == 0, 1.0, w), sgn * th / np.where(small, 1.0, s))
+    return (k * xyz).T
+
+
+def _process_rotvec(dq_conj, a, v):
+    """``Log(dq_conj (x) Exp(a_i) (x) Exp(v_i))`` for the rows of ``a`` and ``v`` (k x 3): the
+    process model of every sigma point in a few array operations."""
+    w, x, y, z = dq_conj
+    left = np.array(((w, -x, -y, -z), (x, w, -z, y), (y, z, w, -x), (z, -y, x, w)))  # dq_conj (x) .
+    return _log_columns(np.einsum("ijk,jn,kn->in", _HAMILTON, left @ _exp_columns(a), _exp_columns(v)))
 
 
 def _vector_sigmas(model, q, dth):
@@ -149,14 +194,13 @@ class _Ukf(UnscentedKalmanFilter):
     injects the predicted error into the nominal state right after, and :meth:`UsqueUKF.update`
     draws its points around the zero error then, so the redrawn ones would never be used (the
     redraw is a Cholesky factorization, a sixth of the predict's time); and the process model
-    run over the points with one array built for all of them."""
+    run over all the points at once."""
 
     def compute_process_sigmas(self, dt, fx=None, **fx_args) -> None:
-        """filterpy's, with ``fx`` given each sigma point as a list of floats and returning a
-        sequence (one array built for all the points, not one per point)."""
+        """filterpy's, with ``fx`` given the whole (points x n) array of sigma points and
+        returning the propagated array (vectorized, not one call per point)."""
         fx = self.fx if fx is None else fx
-        sigmas = self.points_fn.sigma_points(self.x, self.P)
-        self.sigmas_f = np.array([fx(s, dt, **fx_args) for s in sigmas.tolist()])
+        self.sigmas_f = fx(self.points_fn.sigma_points(self.x, self.P), dt, **fx_args)
 
     def predict(self, dt=None, UT=None, fx=None, **fx_args) -> None:
         self.compute_process_sigmas(self._dt if dt is None else dt, fx, **fx_args)
@@ -176,12 +220,13 @@ class UsqueUKF(NominalState):
 
     kind = "ukf"
 
-    def __init__(self, noise: ImuNoise, alpha: float = 0.5, beta: float = 2.0, kappa: float = 0.0) -> None:
-        super().__init__()
+    def __init__(self, noise: ImuNoise, alpha: float = 0.5, beta: float = 2.0, kappa: float = 0.0,
+                 n: int = 6) -> None:
+        super().__init__(n)
         self.noise = noise
-        self.points = _Points(6, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=robust_sqrt)
+        self.points = _Points(n, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=robust_sqrt)
         self.kf = _Ukf(
-            dim_x=6,
+            dim_x=n,
             dim_z=2,
             dt=0.01,
             hx=None,
@@ -192,32 +237,32 @@ class UsqueUKF(NominalState):
             state_add=state_add,
             sqrt_fn=robust_sqrt,
         )
-        self._Q = np.zeros((6, 6))
-        self._zero = np.zeros(6)
-        self._w = (0.0, 0.0, 0.0)
+        self._Q = np.zeros((n, n))
+        self._u = np.zeros(3)
         self._dq_conj = (1.0, 0.0, 0.0, 0.0)
 
     # -- propagation ------------------------------------------------------------------------
-    def _fx(self, s, dt):
-        wx, wy, wz = self._w
-        ax, ay, az, dbx, dby, dbz = s
-        dq = mul_s(
-            mul_s(self._dq_conj, exp_s(ax, ay, az)),
-            exp_s((wx - dbx) * dt, (wy - dby) * dt, (wz - dbz) * dt),
-        )
-        t = log_s(dq)
-        return (t[0], t[1], t[2], dbx, dby, dbz)
+    def _fx(self, sig, dt):
+        """The process model over all sigma points ``sig`` (points x n), see the module docstring."""
+        u = self._u - sig[:, 3:6]
+        if self.n == 15:
+            C = np.asarray(self.c).reshape(3, 3) + sig[:, 6:].reshape(-1, 3, 3)
+            u = u + np.einsum("kij,kj->ki", C, u)
+        out = sig.copy()
+        out[:, :3] = _process_rotvec(self._dq_conj, sig[:, :3], u * dt)
+        return out
 
     def predict(self, omega, dt: float):
         """Propagate by ``dt`` at the measured rate ``omega``; returns the step's body rotation
         ``Exp(w dt)`` (a quaternion tuple)."""
         b = self.b
-        w = (float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2])
-        self._w = w
+        self._u = np.array((float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2]))
+        w = corrected_rate_s(omega, b, self.c)
         dq = exp_s(w[0] * dt, w[1] * dt, w[2] * dt)
         self._dq_conj = conjugate_s(dq)
         kf = self.kf
-        kf.Q = self.noise.discrete_q(dt, self._Q, math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]))
+        rate = 0.0 if self.n == 15 else math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+        kf.Q = self.noise.discrete_q(dt, self._Q, rate)
         kf.predict(dt=dt, UT=_unscented_transform)
         self.q = normalize_s(mul_s(self.q, dq))
         self._inject()
@@ -229,7 +274,7 @@ class UsqueUKF(NominalState):
         kf = self.kf
         self._save()
         q = self.q
-        kf.sigmas_f = self.points.sigma_points(self._zero, kf.P)
+        kf.sigmas_f = self.points.sigma_points(self.zero, kf.P)
         kf.residual_z = model.residual
         kf.z_mean = model.mean
         if model.kind == "vector":
