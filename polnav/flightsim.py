@@ -165,22 +165,23 @@ class ImuSpec:
                 f"gyro sensitivity +-{100 * self.gyro_scale_error:g} %, cross-axis +-{100 * self.gyro_cross_axis:g} %")
 
 
-#: The noise densities are the filter's datasheet presets (:data:`polnav.filter.imu_noise.IMU_PRESETS`),
-#: one source for both; the rest of the sensor model is here.
+#: The noise densities and the gyro bias random walks are the filter's presets
+#: (:data:`polnav.filter.imu_noise.IMU_PRESETS`, where their sources are), one source for both;
+#: the rest of the sensor model is here.
 #:
 #: TDK InvenSense ICM-42688-P (datasheet DS-000347, rev 1.x, electrical characteristics):
 #: gyro rate noise spectral density 0.0028 deg/s/sqrt(Hz), zero-rate output offset +-0.5 deg/s
 #: (board level), full scale +-2000 deg/s; accelerometer noise spectral density 70 ug/sqrt(Hz)
-#: (low-noise mode), zero-g offset +-20 mg (board level), full scale +-16 g. The bias random
-#: walks (gyro 3e-5 rad/s/sqrt(s) ~ 0.0017 deg/s/sqrt(s); accel 1e-4 m/s^2/sqrt(s)) are not in
-#: the datasheet: assumed, typical of consumer MEMS over a minute. Gyro sensitivity: scale factor
+#: (low-noise mode), zero-g offset +-20 mg (board level), full scale +-16 g. The accelerometer's
+#: bias random walk (1e-4 m/s^2/sqrt(s)) is not in the datasheet: assumed, typical of consumer
+#: MEMS over a minute. Gyro sensitivity: scale factor
 #: +-0.5 %, cross-axis +-1 % (assumed: the range of the class's datasheets, before the autopilot's
 #: calibration; the tables were not at hand to quote).
 ICM42688P = ImuSpec(
     name="ICM-42688-P",
     gyro_noise_density=IMU_NOISE["icm-42688-p"].gyro_noise, accel_noise_density=IMU_NOISE["icm-42688-p"].acc_noise,
     gyro_turn_on_bias=0.5 * _DEG, accel_turn_on_bias=20.0 * _MG,
-    gyro_bias_rw=3e-5, accel_bias_rw=1e-4,
+    gyro_bias_rw=IMU_NOISE["icm-42688-p"].gyro_bias_walk, accel_bias_rw=1e-4,
     gyro_range=2000.0 * _DEG, accel_range=16.0 * GRAVITY_M_S2,
     gyro_scale_error=0.005, gyro_cross_axis=0.01,
     source="TDK InvenSense ICM-42688-P datasheet DS-000347: gyro 0.0028 dps/rtHz, ZRO +-0.5 dps; "
@@ -192,14 +193,14 @@ ICM42688P = ImuSpec(
 #: accelerometer specifications): gyro rate noise density 0.014 deg/s/sqrt(Hz), zero-rate offset
 #: +-1 deg/s, full scale +-2000 deg/s; accelerometer noise density 175 ug/sqrt(Hz) (the figure
 #: used here, as recalled from the datasheet's typical value; the stored copies consulted did not
-#: show the table), zero-g offset +-20 mg, full scale +-24 g. Bias random walks assumed
-#: (gyro 5e-5 rad/s/sqrt(s), accel 2e-4 m/s^2/sqrt(s)); gyro sensitivity +-1 %, cross-axis +-1 %
-#: (assumed, as for the ICM-42688-P).
+#: show the table), zero-g offset +-20 mg, full scale +-24 g. Accelerometer bias random walk
+#: assumed (2e-4 m/s^2/sqrt(s)); gyro sensitivity +-1 %, cross-axis +-1 % (assumed, as for the
+#: ICM-42688-P).
 BMI088 = ImuSpec(
     name="BMI088",
     gyro_noise_density=IMU_NOISE["bmi088"].gyro_noise, accel_noise_density=IMU_NOISE["bmi088"].acc_noise,
     gyro_turn_on_bias=1.0 * _DEG, accel_turn_on_bias=20.0 * _MG,
-    gyro_bias_rw=5e-5, accel_bias_rw=2e-4,
+    gyro_bias_rw=IMU_NOISE["bmi088"].gyro_bias_walk, accel_bias_rw=2e-4,
     gyro_range=2000.0 * _DEG, accel_range=24.0 * GRAVITY_M_S2,
     gyro_scale_error=0.01, gyro_cross_axis=0.01,
     source="Bosch BMI088 datasheet BST-BMI088-DS001: gyro 0.014 dps/rtHz, ZRO +-1 dps; "

@@ -160,41 +160,42 @@ class ImuNoise:
 #: ``sqrt((s^2 + 2 c^2) / 9)``: 0.5 % for +-0.5 % / +-1 %, 0.58 % for +-1 % / +-1 %.
 IMU_PRESETS: dict[str, ImuNoise] = {
     # TDK InvenSense ICM-42688-P datasheet (DS-000347): gyro rate noise spectral density
-    # 0.0028 deg/s/sqrt(Hz), accelerometer noise 70 ug/sqrt(Hz). It states no bias instability;
-    # we take a bias random walk of 3e-4 deg/s/sqrt(s) (about 1 deg/h-class MEMS drift over a
-    # 100 s correlation time, times a safety factor of a few). Sensitivity +-0.5 %, cross-axis
-    # +-1 % (assumed).
+    # 0.0028 deg/s/sqrt(Hz), accelerometer noise 70 ug/sqrt(Hz). Datasheets give no bias random
+    # walk; we take 1.7e-3 deg/s/sqrt(s) (3e-5 rad/s/sqrt(s)), assumed for a consumer part: 1.5
+    # times the ADIS16448's 1.94e-5 rad/s^2/sqrt(Hz) of the EuRoC MAV dataset's sensor.yaml, an
+    # industrial MEMS. Sensitivity +-0.5 %, cross-axis +-1 % (assumed).
     "icm-42688-p": ImuNoise.from_datasheet(
         gyro_noise_dps_rthz=0.0028,
-        bias_walk_dps_rts=3e-4,
+        bias_walk_dps_rts=1.7e-3,
         acc_noise_ug_rthz=70.0,
         gyro_scale_pct=0.5,
-        source="TDK ICM-42688-P datasheet: gyro 0.0028 dps/rtHz, accel 70 ug/rtHz; bias walk 3e-4 dps/rts, "
-               "sensitivity error 0.5 % per axis (assumed +-0.5 % scale, +-1 % cross-axis)",
+        source="TDK ICM-42688-P datasheet: gyro 0.0028 dps/rtHz, accel 70 ug/rtHz; bias walk 1.7e-3 dps/rts "
+               "(assumed), sensitivity error 0.5 % per axis (assumed +-0.5 % scale, +-1 % cross-axis)",
     ),
     # Bosch BMI088 datasheet (BST-BMI088-DS001): gyro rate noise density 0.014 deg/s/sqrt(Hz),
-    # accelerometer noise density 175 ug/sqrt(Hz). Bias instability: about 2 deg/h (Bosch's
-    # figure for the BMI088 gyro); modelled as a random walk with bias_safety=3 over 100 s.
-    # Sensitivity +-1 %, cross-axis +-1 % (assumed).
+    # accelerometer noise density 175 ug/sqrt(Hz). Bias random walk 2.9e-3 deg/s/sqrt(s)
+    # (5e-5 rad/s/sqrt(s), assumed: 2.6 times EuRoC's ADIS16448, for a part with five times
+    # the ICM-42688-P's noise; Bosch's bias instability of about 2 deg/h would give 2.4e-4 by
+    # from_datasheet(bias_instability_deg_h=2), a floor the airframe's temperature swings
+    # exceed). Sensitivity +-1 %, cross-axis +-1 % (assumed).
     "bmi088": ImuNoise.from_datasheet(
         gyro_noise_dps_rthz=0.014,
-        bias_instability_deg_h=2.0,
+        bias_walk_dps_rts=2.9e-3,
         acc_noise_ug_rthz=175.0,
         gyro_scale_pct=0.58,
-        source="Bosch BMI088 datasheet: gyro 0.014 dps/rtHz, bias instability 2 deg/h, accel 175 ug/rtHz; "
-               "sensitivity error 0.58 % per axis (assumed +-1 % scale, +-1 % cross-axis)",
+        source="Bosch BMI088 datasheet: gyro 0.014 dps/rtHz, accel 175 ug/rtHz; bias walk 2.9e-3 dps/rts "
+               "(assumed), sensitivity error 0.58 % per axis (assumed +-1 % scale, +-1 % cross-axis)",
     ),
 }
 
 #: The filter's default: the BMI088 gyro noise (five times the ICM-42688-P figure, covering the
-#: vibration of a small multirotor) with the bias walk of 3e-4 deg/s/sqrt(s) (several times the
-#: random walk equivalent of either part's bias instability, to be safe) and a sensitivity error
-#: of 1 % per axis (about twice the presets': an IMU of unknown calibration, as BROAD's).
+#: vibration of a small multirotor) and bias walk (the larger of the presets') and a sensitivity
+#: error of 1 % per axis (about twice the presets': an IMU of unknown calibration, as BROAD's).
 DEFAULT_IMU = ImuNoise.from_datasheet(
     gyro_noise_dps_rthz=0.014,
-    bias_walk_dps_rts=3e-4,
+    bias_walk_dps_rts=2.9e-3,
     acc_noise_ug_rthz=175.0,
     gyro_scale_pct=1.0,
-    source="default: BMI088 gyro noise 0.014 dps/rtHz (covers ICM-42688-P 0.0028), bias walk 3e-4 dps/rts, "
+    source="default: BMI088 gyro noise 0.014 dps/rtHz (covers ICM-42688-P 0.0028) and bias walk 2.9e-3 dps/rts, "
            "sensitivity error 1 %",
 )
