@@ -743,3 +743,25 @@ def test_ekf_transition_matches_finite_differences_of_the_propagation():
         pert = step(d[:3], d[3:])
         col = Q.to_rotvec(Q.multiply(Q.conjugate(np.array(ref.q)), np.array(pert.q))) / eps
         assert np.linalg.norm(col - F[:3, 3 + k]) < np.linalg.norm(omega) * dt * np.linalg.norm(F[:3, 3 + k]), (k, col)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_timestamp_uncertainty_keeps_fast_turns_from_rejecting_good_fixes(kind):
+    """At 10 rad/s, sun fixes whose stamps jitter by 2 ms (1 sigma) are 1.1 deg (1 sigma) off the
+    attitude at their stamp, eleven times their 0.1 deg noise: with no timestamp uncertainty
+    the gate throws most of them out; with obs_time_sigma_s = 2 ms about as many pass as the
+    gate's probability says, and the attitude error stays within a few sigma."""
+    tr = Truth(w=(3.0, -4.0, 8.5), rate=400.0, T=6.0, seed=2)
+    jitter = np.random.default_rng(3).normal(0.0, 0.002, 60)
+    late = [Observation(t=o.t + dt, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref)
+            for o, dt in zip(tr.sun_obs(every=0.1, sigma=0.1 * DEG, t0=0.05), jitter)]
+    rejected = {}
+    for st in (0.0, 0.002):
+        h = run_filter(tr.t, tr.gyro, None, late, kind=kind, q_nb0=tr.q(0.0), obs_time_sigma_s=st,
+                       estimate_gyro_sensitivity=False, realign_after=0,
+                       imu=ImuNoise(gyro_noise=1e-5, gyro_bias_walk=1e-7))
+        rejected[st] = h.health["sun_rejected"]
+        if st:
+            err = np.linalg.norm(att_err(h.q_nb[-1], tr.q(h.t[-1])))
+            assert err < 4 * np.sqrt(np.linalg.eigvalsh(h.P[-1][:3, :3])[-1]), err / DEG
+    assert rejected[0.0] > 0.5 * len(late) and rejected[0.002] <= 2, rejected

@@ -199,3 +199,23 @@ def test_ukf_process_model_matches_the_scalar_quaternion_maths():
     for ai, vi, gi in zip(a, v, got):
         ref = Q.log_s(Q.mul_s(Q.mul_s(dq_conj, Q.exp_s(*ai)), Q.exp_s(*vi)))
         assert np.allclose(gi, ref, atol=1e-12), (ai, vi, gi, ref)
+
+
+@pytest.mark.parametrize("kind", ["vector", "roll_pitch", "heading"])
+def test_turning_cov_is_the_rotation_during_the_timestamp_error(kind):
+    """``turning_cov``'s term is ``s2 (H w)(H w).T`` with ``H w`` the rate of the predicted
+    measurement while the body turns at ``w``: checked against finite differences of
+    ``predict`` along ``q (x) Exp(w dt)``."""
+    q = Q.normalize_s((0.8, 0.2, -0.3, 0.4))
+    w = np.array([0.7, -1.9, 2.4])
+    if kind == "vector":
+        sun = np.array([0.55, 0.35, -0.757]) / np.linalg.norm([0.55, 0.35, -0.757])
+        m = VectorModel(Q.rotate_inverse(np.array(q), sun), sun, 1e-6 * np.eye(3))
+    elif kind == "roll_pitch":
+        m = roll_pitch_model(0.1, -0.2, np.diag([1e-6, 2e-6]))
+    else:
+        m = heading_model(0.3, 1e-3)
+    dt, s2 = 1e-6, 4e-6
+    rate = (m.predict(Q.mul_s(q, Q.exp_s(*(w * dt)))) - m.predict(Q.mul_s(q, Q.exp_s(*(-w * dt))))) / (2 * dt)
+    assert np.allclose(m.turning_cov(q, w, s2) - m.R, s2 * np.outer(rate, rate), rtol=1e-6, atol=1e-15)
+    assert np.array_equal(m.turning_cov(q, w, 0.0), m.R)

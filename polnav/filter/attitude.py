@@ -123,6 +123,14 @@ Behaviour (all counted in :attr:`AttitudeFilter.health`):
   attitude-only). The events store the raw sample and ``V``
   (``("gacc", a, V, base)`` in block mode, ``("acc", a, V)`` inertial) and a replay rebuilds
   the compensation and its noise from the replayed state, so delayed fusion stays exact.
+- **Timestamp uncertainty** (``obs_time_sigma_s``, default 1 ms): a camera observation (sun,
+  heading, roll/pitch) stamped ``dt`` off the IMU clock sees the attitude the body had ``dt``
+  later, turned by the body rotation ``w dt``; at its fusion its covariance gets that
+  rotation's variance, ``R + s^2 (H w)(H w).T`` with ``H`` the model's attitude Jacobian and
+  ``w`` the corrected rate of the propagation step that ends at the observation's time (so a
+  late observation replays exactly). It matters in fast turns only: 1 ms at BROAD's 25 rad/s
+  is 1.4 deg, ten times its sun fixes' noise; at a UAV's 40 deg/s it is 0.04 deg. Gravity and
+  magnetometer samples share the IMU's clock.
 - **Initialization**: from a given ``q_nb``, or (``initialize()`` / by default) by TRIAD from the
   first gravity direction (primary; or a roll/pitch observation) and the first sun vector
   (secondary; or a heading or magnetometer observation). Gyro samples before that keep the latest
@@ -187,6 +195,8 @@ _Q_ID = (1.0, 0.0, 0.0, 0.0)
 #: acceleration of the inertial gravity mode (faster sample-to-sample noise is treated as white)
 _GAV_FAST_S = 0.1
 _REALIGN_KINDS = ("sun", "heading", "roll_pitch", "mag")
+#: the camera's observations, whose timestamps are uncertain against the IMU clock
+_CAMERA_KINDS = frozenset(("sun", "heading", "roll_pitch"))
 #: two successive rejected observations agree on a realignment when the corrections they ask
 #: for differ by at most this (deg): far above a compass' noise, far below a corrupted fix
 REALIGN_AGREE_DEG = 3.0
@@ -261,6 +271,8 @@ class AttitudeFilter:
       roll-pitch / mag observations before a realignment, which the last two must agree on
       (0: never).
     - ``max_delay_s`` (0.3): how far in the past an observation may be stamped.
+    - ``obs_time_sigma_s`` (0.001): the standard deviation of a camera observation's timestamp
+      against the IMU clock (module docstring); 0 for hardware-synchronized sensors.
     - ``gravity_sigma_rad`` (0.03), ``gravity_acc_tol`` (0.03), ``gravity_rate_tol`` (0.02 rad/s),
       ``gravity_max_dev`` (0.5), ``g`` (9.80665): the adaptive gravity update.
     - ``gravity_mode`` (``"inertial"``): ``"block"`` fuses every accelerometer sample given to
@@ -290,6 +302,7 @@ class AttitudeFilter:
         gate_sigma: float | None = None,
         realign_after: int = 10,
         max_delay_s: float = 0.3,
+        obs_time_sigma_s: float = 0.001,
         gravity_sigma_rad: float = 0.03,
         gravity_acc_tol: float = 0.03,
         gravity_rate_tol: float = 0.02,
@@ -355,6 +368,10 @@ class AttitudeFilter:
         self.gravity_airspeed_bias_corrected = bool(gravity_airspeed_bias_corrected)
         if not 0 <= max_delay_s < 10:
             raise PolnavError(f"max_delay_s must be in [0, 10) s, got {max_delay_s}")
+        if not 0 <= obs_time_sigma_s < 1:
+            raise PolnavError(f"obs_time_sigma_s must be in [0, 1) s, got {obs_time_sigma_s}")
+        #: the variance (s^2) of a camera observation's timestamp
+        self._time_var = float(obs_time_sigma_s) ** 2
         self.init_attitude_sigma = float(init_attitude_sigma_deg) * DEG
         self.init_bias_sigma = float(init_bias_sigma_deg_s) * DEG
         if gate_sigma is not None:
@@ -961,7 +978,10 @@ class AttitudeFilter:
 
     def _fuse_now(self, kind: str, model, replay: bool = False, record: bool = True) -> bool:
         be = self._be
-        nis, y, S = be.update(model)
+        if self._time_var > 0 and kind in _CAMERA_KINDS:
+            nis, y, S = be.update(model, model.turning_cov(be.q, be.w, self._time_var))
+        else:
+            nis, y, S = be.update(model)
         ratio = nis / self._gate[model.dim]
         accepted = bool(ratio <= 1.0) and math.isfinite(nis)
         if not accepted:

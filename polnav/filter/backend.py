@@ -57,6 +57,8 @@ class NominalState:
         self.q = (1.0, 0.0, 0.0, 0.0)
         self.b = np.zeros(3)
         self.c = C_ZERO
+        #: the corrected body rate (rad/s) of the latest propagation step
+        self.w = (0.0, 0.0, 0.0)
         self._saved = None
 
     @property
@@ -73,10 +75,10 @@ class NominalState:
     # ``b`` and ``kf.P`` are never written in place (filterpy and the backends replace them with
     # new arrays at every predict / update / reset), so a snapshot shares them without copying.
     def get_state(self):
-        return (self.q, self.b, self.c, self.kf.P)
+        return (self.q, self.b, self.c, self.kf.P, self.w)
 
     def set_state(self, s) -> None:
-        self.q, self.b, self.c, self.kf.P = s
+        self.q, self.b, self.c, self.kf.P, self.w = s
         self.kf.x = self.zero
 
     def _save(self) -> None:

@@ -87,6 +87,7 @@ class ErrorStateEKF(NominalState):
         F = self._F
         kf = self.kf
         if self.n == 6:
+            self.w = (ux / dt, uy / dt, uz / dt)
             dq = exp_s(ux, uy, uz)
             self._F_flat.put(self._F_rot, inverse_matrix_s(dq))  # Exp(-w dt) as a matrix
             if dt != self._F_dt:
@@ -96,8 +97,9 @@ class ErrorStateEKF(NominalState):
         else:
             # corrected_rate_s inlined: w dt = (I + C) u dt
             c0, c1, c2, c3, c4, c5, c6, c7, c8 = self.c
-            dq = exp_s(ux + c0 * ux + c1 * uy + c2 * uz, uy + c3 * ux + c4 * uy + c5 * uz,
-                       uz + c6 * ux + c7 * uy + c8 * uz)
+            wx, wy, wz = ux + c0 * ux + c1 * uy + c2 * uz, uy + c3 * ux + c4 * uy + c5 * uz, uz + c6 * ux + c7 * uy + c8 * uz
+            self.w = (wx / dt, wy / dt, wz / dt)
+            dq = exp_s(wx, wy, wz)
             m = -dt
             self._F_flat.put(self._F_all, inverse_matrix_s(dq) + (
                 m * (1.0 + c0), m * c1, m * c2, m * c3, m * (1.0 + c4), m * c5, m * c6, m * c7, m * (1.0 + c8),
@@ -113,9 +115,10 @@ class ErrorStateEKF(NominalState):
         return dq
 
     # -- update -----------------------------------------------------------------------------
-    def update(self, model):
-        """Fuse ``model``; returns ``(nis, y, S)``. The state is updated and the error injected;
-        call :meth:`restore` to undo (a rejected measurement)."""
+    def update(self, model, R=None):
+        """Fuse ``model`` (with the covariance ``R``, default ``model.R``); returns
+        ``(nis, y, S)``. The state is updated and the error injected; call :meth:`restore` to
+        undo (a rejected measurement)."""
         kf = self.kf
         self._saved = (self.q, self.b, self.c, kf.P)  # self._save(), inlined
         H = self._H[model.dim]  # the bias columns stay zero
@@ -126,7 +129,7 @@ class ErrorStateEKF(NominalState):
         else:
             h, H3 = model.predict_and_jacobian(self.q)
             H[:, :3] = H3
-        kf.update(model.z, lambda _x: H, lambda _x: h, R=model.R, residual=model.residual)
+        kf.update(model.z, lambda _x: H, lambda _x: h, R=model.R if R is None else R, residual=model.residual)
         y = kf.y
         if model.dim == 2:  # y @ SI @ y, in the same order, on floats
             y0, y1 = y.tolist()

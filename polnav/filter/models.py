@@ -9,7 +9,10 @@ Every model is built from one measurement and offers, for a nominal attitude ``q
   ``q = q_hat (x) Exp(dtheta)``; the gyro bias does not enter any measurement;
 - ``residual(a, b)``: ``a - b`` with angles wrapped to ``(-pi, pi]`` (works on stacks too);
 - ``mean(zs, w)``: the weighted mean of predicted measurements (angles averaged as wrapped
-  differences about the first one, so negative weights are fine).
+  differences about the first one, so negative weights are fine);
+- ``turning_cov(q, w, s2)``: ``R + s2 (H w)(H w).T``, the covariance of a measurement whose
+  timestamp has the variance ``s2`` (s^2) while the body turns at ``w`` (rad/s, body): stamped
+  ``dt`` off, it saw the attitude ``q (x) Exp(w dt)``, ``H w dt`` away in the measurement space.
 
 Vector measurements (sun, gravity, magnetometer) are unit directions ``m`` in body against a
 NED reference ``r``: ``h(q) = R(q).T r``. Their covariance may be rank 2 (only the tangent plane
@@ -154,7 +157,7 @@ class VectorModel:
     dim = 2
     angles = None
 
-    __slots__ = ("R", "_H", "_m", "_r", "_t", "z")
+    __slots__ = ("R", "_H", "_m", "_r", "_rs", "_t", "z")
 
     def __init__(self, meas_body, ref_ned, cov_body, name: str = "vector") -> None:
         self._m = m = _unit3_s(meas_body, name, "measured body vector")
@@ -177,6 +180,7 @@ class VectorModel:
             raise PolnavError(f"{name}: covariance is singular (or not positive) in the tangent plane of the measured vector")
         # J = [[0, -1], [1, 0]] (m x t1 = t2, m x t2 = -t1): J Rt J.T
         self.R = np.array(((r11, -r01), (-r01, r00)))
+        self._rs = (r11, -r01, r00)
 
     @property
     def m(self) -> NDArray[np.float64]:
@@ -219,6 +223,16 @@ class VectorModel:
 
     def jacobian(self, q) -> NDArray[np.float64]:
         return self._Tt()
+
+    def turning_cov(self, q, w, s2: float) -> NDArray[np.float64]:
+        """``R + s2 (T.T w)(T.T w).T`` (the module docstring; ``H = T.T`` at any ``q``)."""
+        (ax, ay, az), (bx, by, bz) = self._t
+        wx, wy, wz = w
+        a = ax * wx + ay * wy + az * wz
+        b = bx * wx + by * wy + bz * wz
+        r00, r01, r11 = self._rs
+        ab = r01 + s2 * a * b
+        return np.array(((r00 + s2 * a * a, ab), (ab, r11 + s2 * b * b)))
 
     #: ``a - b`` (no wrapping: the ufunc itself, one call less per update)
     residual = staticmethod(np.subtract)
@@ -269,6 +283,11 @@ class EulerModel:
 
     def jacobian(self, q) -> NDArray[np.float64]:
         return self.predict_and_jacobian(q)[1]
+
+    def turning_cov(self, q, w, s2: float) -> NDArray[np.float64]:
+        """``R + s2 (H w)(H w).T`` (the module docstring): ``H w`` are the Euler angles' rates."""
+        e_dot = self.jacobian(q) @ np.asarray(w, dtype=np.float64)
+        return self.R + s2 * np.outer(e_dot, e_dot)
 
     @staticmethod
     def residual(a, b):

@@ -257,7 +257,7 @@ class UsqueUKF(NominalState):
         ``Exp(w dt)`` (a quaternion tuple)."""
         b = self.b
         self._u = np.array((float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2]))
-        w = corrected_rate_s(omega, b, self.c)
+        self.w = w = corrected_rate_s(omega, b, self.c)
         dq = exp_s(w[0] * dt, w[1] * dt, w[2] * dt)
         self._dq_conj = conjugate_s(dq)
         kf = self.kf
@@ -269,8 +269,9 @@ class UsqueUKF(NominalState):
         return dq
 
     # -- update -----------------------------------------------------------------------------
-    def update(self, model):
-        """Fuse ``model``; returns ``(nis, y, S)`` with the error injected (see :meth:`restore`)."""
+    def update(self, model, R=None):
+        """Fuse ``model`` (with the covariance ``R``, default ``model.R``); returns
+        ``(nis, y, S)`` with the error injected (see :meth:`restore`)."""
         kf = self.kf
         self._save()
         q = self.q
@@ -292,7 +293,7 @@ class UsqueUKF(NominalState):
                 a = s.tolist()
                 return predict(mul_s(q, exp_s(a[0], a[1], a[2])))
 
-        kf.update(z, R=model.R, UT=_unscented_transform, hx=hx)
+        kf.update(z, R=model.R if R is None else R, UT=_unscented_transform, hx=hx)
         y = kf.y
         nis = float(y @ kf.SI @ y)
         kf.P = 0.5 * (kf.P + kf.P.T)
