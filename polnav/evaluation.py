@@ -310,20 +310,26 @@ def _map(fn, jobs: list, workers: int, what: str) -> list:
 #: The residual accelerometer offset after an autopilot's accelerometer calibration (assumed;
 #: the ICM-42688-P's datasheet zero-g offset, which the default flights draw, is +-20 mg).
 CALIBRATED_ACCEL_MG = 3.0
-#: Flights of the full-path case (rendered frames through the compass) and their camera rate.
+#: Flights of the full-path case (rendered frames through the compass), their length (s; a
+#: rendered frame costs 0.1 s) and camera rate.
 RENDERED_FLIGHTS = 6
+RENDERED_FLIGHT_DURATION_S = 15.0
 RENDERED_CAMERA_HZ = 10.0
 #: The horizon roll/pitch sigma of the compass (polnav.compass.horizon's reported sigma floor).
 HORIZON_SIGMA_DEG = 0.25
-#: Default flight length and IMU rate of the Monte Carlo, chosen for the time budget: the whole
-#: ``bench_filter`` (BROAD, 100 flights x 6 cases x EKF + UKF, the 6 rendered flights, the speed)
-#: in about 6.5 minutes on 2 cores.
-#: Measured on 2 busy cores: ~0.15 ms (EKF) and ~0.65 ms (UKF) per IMU step with its gravity and
-#: sun updates, 2 to 2.5 times that in the 200 ms latency case (its replays); the flights take
-#: ~4.5 minutes, BROAD ~25 s, the speed bench ~12 s. 30 s at 200 Hz would take four times as long. Raise these when the
-#: filters get faster.
-BENCH_FLIGHT_DURATION_S = 15.0
+#: Default flight length and IMU rate of the Monte Carlo. A minute, not the 15 s of before: the
+#: first seconds are the filter's convergence (bias and gyro sensitivity learned from the
+#: turns), where 200 ms of latency costs whatever filter 15 % of heading accuracy (a perfect
+#: gyro, 40 flights: 1.155 over 2-15 s, 1.04 after 10 s), so 15 s flights measured the start
+#: more than the flight. ~0.05 ms (EKF) and ~0.2 ms (UKF) per 100 Hz IMU step with its updates
+#: on one core, twice that with 200 ms latency (the replays): the whole ``bench_filter`` in
+#: about 10 minutes on 2 cores.
+BENCH_FLIGHT_DURATION_S = 60.0
 BENCH_FLIGHT_IMU_RATE_HZ = 100.0
+
+#: The start of a flight (s) over which the Monte Carlo also reports the heading RMSE (from
+#: ``settle_s``): the convergence, apart.
+START_WINDOW_S = 15.0
 
 #: The flight-Monte-Carlo cases: (name, outlier_fraction, latency_s).
 FLIGHT_CASES = (("clear", 0.0, 0.0), ("10 % corrupted", 0.1, 0.0), ("200 ms latency", 0.0, 0.2))
@@ -397,8 +403,8 @@ def _flight_job(args: tuple) -> dict[str, Any]:
     m = (t >= settle_s) & np.isfinite(q).all(axis=1)
     tot, _, _ = broad_error_angles(q, q_true)
 
-    def mse(e: NDArray) -> float:
-        return float(np.mean(e[m] ** 2)) if m.any() else np.nan
+    def mse(e: NDArray, sel: NDArray = m) -> float:
+        return float(np.mean(e[sel] ** 2)) if sel.any() else np.nan
 
     sel = np.flatnonzero(t >= settle_s)[::nees_every]
     Pa = _on_grid(hist.t, hist.P[:, :3, :3].reshape(-1, 9), t[sel]).reshape(-1, 3, 3)
@@ -415,6 +421,7 @@ def _flight_job(args: tuple) -> dict[str, Any]:
         "seed": seed, "kind": kind, "case": case, "wall_s": wall, "n_steps": len(t),
         "mse_roll": mse(err_rpy[0]), "mse_pitch": mse(err_rpy[1]), "mse_heading": mse(err_rpy[2]),
         "mse_total": mse(tot),
+        "mse_heading_start": mse(err_rpy[2], m & (t < START_WINDOW_S)),
         "final_error_deg": float(np.rad2deg(tot[-1])) if np.isfinite(tot[-1]) else np.inf,
         "nees": nees, "n_obs": len(obs) + len(horizon), "n_corrupted": int(outliers.sum()),
         "n_rejected": int(rejected.sum()),
@@ -459,8 +466,9 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
     plus the Monte Carlo ANEES (NEES averaged over the flights at each time) inside its 95 %
     band; divergences (final total error > ``divergence_deg``); rejected vs corrupted
     observations (matched to the history's sun and roll/pitch innovations), realignments (the filter's
-    ``health``); and for the latency case the RMSE ratio to the clear case.
-    Returns one dict per (kind, case).
+    ``health``); and for the latency case the RMSE ratio to the clear case. The heading RMSE is
+    also given over the start alone (``heading_start_rmse_deg``: ``settle_s <= t <
+    START_WINDOW_S``), with its latency ratio. Returns one dict per (kind, case).
     """
     from scipy.stats import chi2
 
@@ -477,9 +485,9 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
         clear, clear_rs = None, {}
         for name, frac, lat in cases:
             rs = [r for r in results if r["kind"] == kind and r["case"] == name]
-            row: dict[str, Any] = {"kind": kind, "case": name, "n_flights": len(rs),
+            row: dict[str, Any] = {"kind": kind, "case": name, "n_flights": len(rs), "duration_s": duration_s,
                                    "outlier_fraction": frac, "latency_s": lat}
-            for k in ("heading", "roll", "pitch", "total"):
+            for k in ("heading", "roll", "pitch", "total", "heading_start"):
                 row[f"{k}_rmse_deg"] = float(np.rad2deg(np.sqrt(np.nanmean([r[f"mse_{k}"] for r in rs]))))
             row["diverged"] = int(sum(r["final_error_deg"] > divergence_deg for r in rs))
             row["wall_s_per_flight"] = float(np.mean([r["wall_s"] for r in rs]))
@@ -501,6 +509,8 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
                 clear, clear_rs = row, {r["seed"]: r for r in rs}
             elif lat > 0 and clear is not None:
                 row["heading_rmse_ratio_vs_no_latency"] = row["heading_rmse_deg"] / clear["heading_rmse_deg"]
+                row["heading_start_rmse_ratio_vs_no_latency"] = (row["heading_start_rmse_deg"]
+                                                                 / clear["heading_start_rmse_deg"])
                 row["total_rmse_ratio_vs_no_latency"] = row["total_rmse_deg"] / clear["total_rmse_deg"]
                 # paired (same flight) per-flight ratio, median: robust to a divergence in either case
                 with np.errstate(invalid="ignore", divide="ignore"):
@@ -657,7 +667,7 @@ def _rmse_row(head: str, r: dict[str, Any]) -> tuple[str, str]:
 
 
 def _flights_head(r: dict[str, Any]) -> str:
-    return (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, "
+    return (f"filter flights {r['kind']} {r['case']} ({r['n_flights']} x {r['duration_s']:g} s, "
             f"{BENCH_FLIGHT_IMU_RATE_HZ:g} Hz)")
 
 
@@ -700,8 +710,10 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
                       f"{r['n_rejected_clean']} clean; {r['realignments']} realignments")))
         if "heading_rmse_ratio_vs_no_latency" in r:
             rows.append((f"{head}: RMSE ratio vs no latency: heading, total (pooled); total (median per flight)",
-                         (f"{r['heading_rmse_ratio_vs_no_latency']:.2f}, {r['total_rmse_ratio_vs_no_latency']:.2f}; "
-                         f"{r['total_rmse_ratio_vs_no_latency_median']:.2f}")))
+                         (f"{r['heading_rmse_ratio_vs_no_latency']:.3f}, {r['total_rmse_ratio_vs_no_latency']:.3f}; "
+                         f"{r['total_rmse_ratio_vs_no_latency_median']:.3f}")))
+            rows.append((f"{head}: heading RMSE and its ratio vs no latency over the start (t < {START_WINDOW_S:g} s)",
+                         f"{r['heading_start_rmse_deg']:.3f} deg, {r['heading_start_rmse_ratio_vs_no_latency']:.3f}"))
     # the same flights again: with the filter's defaults (AttitudeFilter(), not configured for
     # the IMU); with no horizon in view (the sun alone beside the accelerometer: the tilt
     # gravity leaves maps into heading through the sun, about tan(sun elevation) times it),
@@ -724,8 +736,9 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
             head = _flights_head(r)
             rows.append(_rmse_row(head, r))
             rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
-    for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers, camera_rate_hz=RENDERED_CAMERA_HZ):
-        head = (f"filter full path {r['kind']} ({r['n_flights']} x {BENCH_FLIGHT_DURATION_S:g} s, rendered 612x512 "
+    for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers, duration_s=RENDERED_FLIGHT_DURATION_S,
+                                       camera_rate_hz=RENDERED_CAMERA_HZ):
+        head = (f"filter full path {r['kind']} ({r['n_flights']} x {RENDERED_FLIGHT_DURATION_S:g} s, rendered 612x512 "
                 f"frames at {RENDERED_CAMERA_HZ:g} Hz through the compass, sun + horizon)")
         rows.append(_rmse_row(head, r))
         rows.append((f"{head}: sun fixes, horizon fixes of frames; sun vector error median",
