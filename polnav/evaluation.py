@@ -676,9 +676,14 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
     """Issue 5's evaluation as ``polnav bench`` rows: BROAD (polnav EKF/UKF with synthesized sun
     vs VQF 6D/9D; total / heading / inclination RMSE per trial and the mean), the simulated-flight
     Monte Carlo (``n_flights``, default ``POLNAV_BENCH_FLIGHTS`` or 100;
-    :data:`BENCH_FLIGHT_DURATION_S` at :data:`BENCH_FLIGHT_IMU_RATE_HZ` each) and the filter speed.
-    BROAD rows are skipped, with a row saying so, when the data is absent."""
+    :data:`BENCH_FLIGHT_DURATION_S` at :data:`BENCH_FLIGHT_IMU_RATE_HZ` each; its extra cases
+    for the EKF alone) and the filter speed (:func:`bench_filter_speed` in three rounds spread
+    over the run, the best of them reported with the steps of each). BROAD rows are skipped,
+    with a row saying so, when the data is absent."""
     rows: list[tuple[str, str]] = []
+    # the speed in three rounds spread over the bench (now, after the main Monte Carlo, at the
+    # end): this virtual machine's neighbours slow it for minutes at a time
+    speed_rounds = [bench_filter_speed(repeat=max(7, repeat))]
     try:
         paths = _broad_paths(broad_paths)
     except PolnavError as e:
@@ -714,6 +719,7 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
                          f"{r['total_rmse_ratio_vs_no_latency_median']:.3f}")))
             rows.append((f"{head}: heading RMSE and its ratio vs no latency over the start (t < {START_WINDOW_S:g} s)",
                          f"{r['heading_start_rmse_deg']:.3f} deg, {r['heading_start_rmse_ratio_vs_no_latency']:.3f}"))
+    speed_rounds.append(bench_filter_speed(repeat=max(7, repeat)))
     # the same flights again: with the filter's defaults (AttitudeFilter(), not configured for
     # the IMU); with no horizon in view (the sun alone beside the accelerometer: the tilt
     # gravity leaves maps into heading through the sun, about tan(sun elevation) times it),
@@ -731,8 +737,8 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
              (f"sun only, accelerometer offset {CALIBRATED_ACCEL_MG:g} mg", {"flight_kwargs": {"imu": imu}}),
              ("sun only, airspeed-compensated gravity (gravity_mode=block)",
               {"airspeed": True, "filter_kwargs": {"gravity_mode": "block"}}))
-    for case, kw in extra:
-        for r in evaluate_flights(nf, workers=workers, cases=((case, 0.0, 0.0),), **kw):
+    for case, kw in extra:  # the EKF alone (the UKF agrees with it to 0.001 deg in every case)
+        for r in evaluate_flights(nf, ("ekf",), workers=workers, cases=((case, 0.0, 0.0),), **kw):
             head = _flights_head(r)
             rows.append(_rmse_row(head, r))
             rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
@@ -743,10 +749,15 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
         rows.append(_rmse_row(head, r))
         rows.append((f"{head}: sun fixes, horizon fixes of frames; sun vector error median",
                      f"{r['sun_fixes']}, {r['horizon_fixes']} of {r['frames']}; {r['sun_error_median_deg']:.3f} deg"))
-    for r in bench_filter_speed(repeat=max(7, repeat)):
-        rows.append((f"filter {r['kind']}: predict / update_gravity / update_sun",
-                     f"{r['predict_us']:.0f} / {r['update_gravity_us']:.0f} / {r['update_sun_us']:.0f} us"))
-        rows.append((f"filter {r['kind']}: predict + update_sun, alternating (a step)", f"{r['step_us']:.0f} us"))
-        rows.append((f"filter {r['kind']}: CPU share, 400 Hz IMU + 50 Hz gravity + 30 Hz camera",
-                     f"{100 * r['cpu_share']:.1f} % of one core"))
+    speed_rounds.append(bench_filter_speed(repeat=max(7, repeat)))
+    for rs in zip(*speed_rounds):  # per kind, its three rounds
+        best = {k: min(r[k] for r in rs) for k in ("predict_us", "update_gravity_us", "update_sun_us", "step_us",
+                                                   "cpu_share")}
+        kind = rs[0]["kind"]
+        rows.append((f"filter {kind}: predict / update_gravity / update_sun (best of 3 rounds)",
+                     f"{best['predict_us']:.0f} / {best['update_gravity_us']:.0f} / {best['update_sun_us']:.0f} us"))
+        rows.append((f"filter {kind}: predict + update_sun, alternating (a step): best; the rounds",
+                     f"{best['step_us']:.0f} us; " + ", ".join(f"{r['step_us']:.0f}" for r in rs)))
+        rows.append((f"filter {kind}: CPU share, 400 Hz IMU + 50 Hz gravity + 30 Hz camera",
+                     f"{100 * best['cpu_share']:.1f} % of one core"))
     return rows
