@@ -320,10 +320,10 @@ HORIZON_SIGMA_DEG = 0.25
 #: Default flight length and IMU rate of the Monte Carlo. A minute, not the 15 s of before: the
 #: first seconds are the filter's convergence (bias and gyro sensitivity learned from the
 #: turns), where 200 ms of latency costs whatever filter 15 % of heading accuracy (a perfect
-#: gyro, 40 flights: 1.155 over 2-15 s, 1.04 after 10 s), so 15 s flights measured the start
-#: more than the flight. ~0.05 ms (EKF) and ~0.2 ms (UKF) per 100 Hz IMU step with its updates
-#: on one core, twice that with 200 ms latency (the replays): the whole ``bench_filter`` in
-#: about 10 minutes on 2 cores.
+#: gyro in 15 s flights: 1.155 over 2-15 s in 40 flights, 1.04 after 10 s in 30), so 15 s
+#: flights measured the start more than the flight. ~0.05 ms (EKF) and ~0.2 ms (UKF) per
+#: 100 Hz IMU step with its updates on one core, twice that with 200 ms latency (the replays):
+#: the whole ``bench_filter`` in about 12 minutes on 2 cores.
 BENCH_FLIGHT_DURATION_S = 60.0
 BENCH_FLIGHT_IMU_RATE_HZ = 100.0
 

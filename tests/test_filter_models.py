@@ -219,3 +219,14 @@ def test_turning_cov_is_the_rotation_during_the_timestamp_error(kind):
     rate = (m.predict(Q.mul_s(q, Q.exp_s(*(w * dt)))) - m.predict(Q.mul_s(q, Q.exp_s(*(-w * dt))))) / (2 * dt)
     assert np.allclose(m.turning_cov(q, w, s2) - m.R, s2 * np.outer(rate, rate), rtol=1e-6, atol=1e-15)
     assert np.array_equal(m.turning_cov(q, w, 0.0), m.R)
+
+
+def test_inv_small_matches_numpy():
+    """The backends' closed-form inverse of 1x1 and 2x2 innovation covariances; larger or
+    non-positive ones go to numpy (which raises on a singular one)."""
+    from polnav.filter.backend import inv_small
+
+    for S in (np.array([[2.5e-6]]), np.array([[3e-6, -1e-6], [-1e-6, 2e-6]]), np.diag([1.0, 2.0, 3.0])):
+        assert np.allclose(inv_small(S) @ S, np.eye(len(S)), rtol=0, atol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError):
+        inv_small(np.zeros((2, 2)))

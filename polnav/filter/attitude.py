@@ -8,8 +8,9 @@ seconds on the IMU clock.
 
 Two backends share the process noise (:mod:`polnav.filter.imu_noise`) and the measurement models
 (:mod:`polnav.filter.models`): ``kind="ekf"``, a multiplicative error-state EKF on filterpy's
-``ExtendedKalmanFilter`` (:mod:`polnav.filter.ekf`), and ``kind="ukf"``, an USQUE-style unscented
-filter on filterpy's ``UnscentedKalmanFilter`` (:mod:`polnav.filter.ukf`). Both use the right
+``KalmanFilter`` (:mod:`polnav.filter.ekf` says why not its ``ExtendedKalmanFilter``), and
+``kind="ukf"``, an USQUE-style unscented filter on filterpy's ``UnscentedKalmanFilter``
+(:mod:`polnav.filter.ukf`). Both use the right
 (body-frame) error ``q = q_hat (x) Exp(dtheta)``, with the error state ``[dtheta, dbias, dC]``
 and its 15x15 covariance ``P``: ``C`` is the gyro correction, the body rate being
 ``(I + C) (omega_measured - bias)``, which takes out the gyro's sensitivity error (scale factor

@@ -14,7 +14,7 @@ import numpy as np
 
 from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
-__all__ = ["NominalState", "corrected_rate_s", "zero_error"]
+__all__ = ["NominalState", "corrected_rate_s", "inv_small"]
 
 #: the gyro correction of an ideal gyro (``C = 0``)
 C_ZERO = (0.0,) * 9
@@ -26,11 +26,6 @@ for _z in _ZERO_ERRORS.values():
     _z.flags.writeable = False
 
 
-def zero_error(n: int) -> np.ndarray:
-    """The read-only zero error state of length ``n`` (6 or 15)."""
-    return _ZERO_ERRORS[n]
-
-
 def corrected_rate_s(omega, b, c) -> tuple[float, float, float]:
     """``(I + C) (omega - b)`` on floats: the body rate from a gyro sample (rad/s)."""
     ux, uy, uz = float(omega[0]) - b[0], float(omega[1]) - b[1], float(omega[2]) - b[2]
@@ -40,6 +35,19 @@ def corrected_rate_s(omega, b, c) -> tuple[float, float, float]:
     return (ux + c0 * ux + c1 * uy + c2 * uz,
             uy + c3 * ux + c4 * uy + c5 * uz,
             uz + c6 * ux + c7 * uy + c8 * uz)
+
+
+def inv_small(S: np.ndarray) -> np.ndarray:
+    """``S^-1`` for filterpy's ``inv`` hook (``KalmanFilter``, ``UnscentedKalmanFilter``): closed form for a 1x1 or 2x2 ``S`` (symmetric positive
+    definite: ``H P H.T + R``), numpy's otherwise."""
+    if S.shape == (2, 2):
+        (a, b), (c, d) = S.tolist()
+        det = a * d - b * c
+        if det > 0.0:
+            return np.array(((d / det, -b / det), (-c / det, a / det)))
+    elif S.shape == (1, 1) and S[0, 0] > 0.0:
+        return 1.0 / S
+    return np.linalg.inv(S)
 
 
 class NominalState:

@@ -1,4 +1,4 @@
-"""Multiplicative (error-state) EKF on :class:`filterpy.kalman.ExtendedKalmanFilter`.
+"""Multiplicative (error-state) EKF on filterpy's :class:`filterpy.kalman.KalmanFilter`.
 
 Nominal state: the attitude ``q_nb`` (scalar-first Hamilton, body FRD to NED), the gyro bias
 ``b`` (rad/s) and, when estimated, the gyro correction ``C`` (:mod:`polnav.filter.backend`).
@@ -17,6 +17,15 @@ is ``dw = dC u - (I + C_hat) dbias``, so::
 and ``Q`` from :meth:`polnav.filter.imu_noise.ImuNoise.discrete_q`. After each update the
 error ``dtheta`` is injected into ``q_hat`` (and ``dbias`` into ``b_hat``) and reset to zero;
 the covariance reset Jacobian ``I - [dtheta/2]x`` is taken as the identity.
+
+Why filterpy's linear ``KalmanFilter`` and not its ``ExtendedKalmanFilter``: the error state is
+zero at every update, so the EKF's ``h(x)`` and ``H(x)`` are only ever evaluated at ``x = 0``
+(they are ``h(q_hat)`` and the model's Jacobian there, which the models compute), and the
+error-state update *is* the linear update ``x = K (z - h(q_hat))`` with ``H``, as filterpy's
+``KalmanFilter.update(y, R, H)`` does it (Joseph form) with the wrapped residual ``y`` as the
+measurement. The linear filter also has an ``inv`` hook, which here is the closed-form inverse
+of the 1x1 and 2x2 innovation covariances: ``ExtendedKalmanFilter`` calls ``scipy.linalg.inv``,
+8 us of a 2x2 on this machine, a sixth of the whole step.
 """
 
 from __future__ import annotations
@@ -24,9 +33,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
+from filterpy.kalman import KalmanFilter
 
-from polnav.filter.backend import NominalState
+from polnav.filter.backend import NominalState, inv_small
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import exp_s, inverse_matrix_s, mul_s, normalize_s
 
@@ -44,15 +53,6 @@ _BIAS = [(i, 3 + j) for i in range(3) for j in range(3)]
 _SENS = [(i, 6 + 3 * i + j) for i in range(3) for j in range(3)]
 
 
-class _ErrorStateKF(ExtendedKalmanFilter):
-    """filterpy's EKF on the error state, which is zero between steps (the error is injected into
-    the nominal state after every update): ``F x`` is zero, so ``predict_x`` (filterpy's hook for
-    a state propagation of one's own) has nothing to do and ``predict`` only moves ``P``."""
-
-    def predict_x(self, u=0) -> None:
-        pass
-
-
 class ErrorStateEKF(NominalState):
     """The EKF backend of :class:`polnav.filter.AttitudeFilter` (use that class).
 
@@ -64,7 +64,8 @@ class ErrorStateEKF(NominalState):
     def __init__(self, noise: ImuNoise, n: int = 6) -> None:
         super().__init__(n)
         self.noise = noise
-        self.kf = _ErrorStateKF(dim_x=n, dim_z=2)
+        self.kf = KalmanFilter(dim_x=n, dim_z=2)
+        self.kf.inv = inv_small
         self.kf.x = self.zero
         self._F = np.eye(n)
         self._F_flat = self._F.reshape(-1)  # a view
@@ -110,7 +111,7 @@ class ErrorStateEKF(NominalState):
             kf.Q = self._Q
         self.q = normalize_s(mul_s(self.q, dq))
         kf.F = F
-        # filterpy: P = F P F.T + Q (x stays zero)
+        # filterpy: x = F x (zero), P = F P F.T + Q
         kf.predict()
         return dq
 
@@ -129,7 +130,8 @@ class ErrorStateEKF(NominalState):
         else:
             h, H3 = model.predict_and_jacobian(self.q)
             H[:, :3] = H3
-        kf.update(model.z, lambda _x: H, lambda _x: h, R=model.R if R is None else R, residual=model.residual)
+        # the error-state update: the residual z - h(q_hat) is the measurement of x (zero)
+        kf.update(model.residual(model.z, h), R=model.R if R is None else R, H=H)
         y = kf.y
         if model.dim == 2:  # y @ SI @ y, in the same order, on floats
             y0, y1 = y.tolist()

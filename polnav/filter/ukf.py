@@ -35,7 +35,7 @@ import math
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from polnav.filter.backend import NominalState, corrected_rate_s
+from polnav.filter.backend import NominalState, corrected_rate_s, inv_small
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import conjugate_s, exp_s, mul_s, normalize_s
 
@@ -237,6 +237,7 @@ class UsqueUKF(NominalState):
             state_add=state_add,
             sqrt_fn=robust_sqrt,
         )
+        self.kf.inv = inv_small  # the closed-form inverse of the small innovation covariance
         self._Q = np.zeros((n, n))
         self._u = np.zeros(3)
         self._dq_conj = (1.0, 0.0, 0.0, 0.0)
