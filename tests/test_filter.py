@@ -347,6 +347,9 @@ def test_predict_before_init_backwards_time_and_bad_inputs():
         f.initialize([1, 0, 0])
     with pytest.raises(PolnavError):
         AttitudeFilter("kalman")
+    for bad in (-0.001, 1.0, "1 ms", None, True):
+        with pytest.raises(PolnavError):
+            AttitudeFilter(obs_time_sigma_s=bad)
     with pytest.raises(PolnavError):
         run_filter(np.arange(3.0), np.zeros((3, 2)))
     with pytest.raises(PolnavError):

@@ -10,13 +10,13 @@ Two backends share the process noise (:mod:`polnav.filter.imu_noise`) and the me
 (:mod:`polnav.filter.models`): ``kind="ekf"``, a multiplicative error-state EKF on filterpy's
 ``KalmanFilter`` (:mod:`polnav.filter.ekf` says why not its ``ExtendedKalmanFilter``), and
 ``kind="ukf"``, an USQUE-style unscented filter on filterpy's ``UnscentedKalmanFilter``
-(:mod:`polnav.filter.ukf`). Both use the right
-(body-frame) error ``q = q_hat (x) Exp(dtheta)``, with the error state ``[dtheta, dbias, dC]``
-and its 15x15 covariance ``P``: ``C`` is the gyro correction, the body rate being
-``(I + C) (omega_measured - bias)``, which takes out the gyro's sensitivity error (scale factor
-and cross-axis, :attr:`AttitudeFilter.gyro_sensitivity`); with ``estimate_gyro_sensitivity=False``
-(or an IMU whose sensitivity sigma is 0) the state is ``[dtheta, dbias]`` (6x6) and the
-sensitivity error is process noise instead (:mod:`polnav.filter.imu_noise`).
+(:mod:`polnav.filter.ukf`). Both use the right (body-frame) error ``q = q_hat (x) Exp(dtheta)``,
+with the error state ``[dtheta, dbias, dC]`` and its 15x15 covariance ``P``: ``C`` is the gyro
+correction, the body rate being ``(I + C) (omega_measured - bias)``, which takes out the gyro's
+sensitivity error (scale factor and cross-axis, :attr:`AttitudeFilter.gyro_sensitivity`); with
+``estimate_gyro_sensitivity=False`` (or an IMU whose sensitivity sigma is 0) the state is
+``[dtheta, dbias]`` (6x6) and the sensitivity error is process noise instead
+(:mod:`polnav.filter.imu_noise`).
 
 Behaviour (all counted in :attr:`AttitudeFilter.health`):
 
@@ -266,7 +266,8 @@ class AttitudeFilter:
       offset; ICM-42688-P: 0.5): the initial standard deviations, per axis.
     - ``estimate_gyro_sensitivity`` (True): estimate the gyro's scale-factor and cross-axis
       error (9 states, initial sigma the IMU's ``gyro_scale_sigma`` per element) rather than
-      cover it with process noise; False: the 6-state filter, a fifth faster.
+      cover it with process noise; False: the 6-state filter (its EKF step 5 % faster, its
+      UKF step 10 %).
     - ``gate_probability`` (0.9999) or ``gate_sigma``: the innovation gate (module docstring).
     - ``realign_after`` (10, at least 2 to realign): consecutive rejected sun / heading /
       roll-pitch / mag observations before a realignment, which the last two must agree on
@@ -369,10 +370,11 @@ class AttitudeFilter:
         self.gravity_airspeed_bias_corrected = bool(gravity_airspeed_bias_corrected)
         if not 0 <= max_delay_s < 10:
             raise PolnavError(f"max_delay_s must be in [0, 10) s, got {max_delay_s}")
-        if not 0 <= obs_time_sigma_s < 1:
-            raise PolnavError(f"obs_time_sigma_s must be in [0, 1) s, got {obs_time_sigma_s}")
+        ots = obs_time_sigma_s
+        if isinstance(ots, bool) or not isinstance(ots, (int, float, np.integer, np.floating)) or not 0 <= ots < 1:
+            raise PolnavError(f"obs_time_sigma_s must be a number of seconds in [0, 1), got {ots!r}")
         #: the variance (s^2) of a camera observation's timestamp
-        self._time_var = float(obs_time_sigma_s) ** 2
+        self._time_var = float(ots) ** 2
         self.init_attitude_sigma = float(init_attitude_sigma_deg) * DEG
         self.init_bias_sigma = float(init_bias_sigma_deg_s) * DEG
         if gate_sigma is not None:

@@ -38,8 +38,9 @@ def corrected_rate_s(omega, b, c) -> tuple[float, float, float]:
 
 
 def inv_small(S: np.ndarray) -> np.ndarray:
-    """``S^-1`` for filterpy's ``inv`` hook (``KalmanFilter``, ``UnscentedKalmanFilter``): closed form for a 1x1 or 2x2 ``S`` (symmetric positive
-    definite: ``H P H.T + R``), numpy's otherwise."""
+    """``S^-1`` for filterpy's ``inv`` hook (``KalmanFilter``, ``UnscentedKalmanFilter``): the
+    closed form for a 1x1 or 2x2 ``S`` (symmetric positive definite: ``H P H.T + R``), numpy's
+    otherwise (and for a non-positive one, which numpy inverts or rejects)."""
     if S.shape == (2, 2):
         (a, b), (c, d) = S.tolist()
         det = a * d - b * c
