@@ -544,8 +544,8 @@ def _rendered_flight_job(args: tuple) -> list[dict[str, Any]]:
 
 
 def evaluate_rendered_flights(n_flights: int = 6, kinds: Sequence[str] = ("ekf", "ukf"), *,
-                              duration_s: float = BENCH_FLIGHT_DURATION_S, imu_rate_hz: float = BENCH_FLIGHT_IMU_RATE_HZ,
-                              camera_rate_hz: float = 2.0, size: tuple[int, int] = (612, 512), settle_s: float = 2.0,
+                              duration_s: float = RENDERED_FLIGHT_DURATION_S,
+                              imu_rate_hz: float = BENCH_FLIGHT_IMU_RATE_HZ, camera_rate_hz: float = 2.0, size: tuple[int, int] = (612, 512), settle_s: float = 2.0,
                               seed: int = 0, workers: int = 2) -> list[dict[str, Any]]:
     """The full path: ``n_flights`` simulated flights whose camera frames (``size``, fisheye DoFP,
     8 bit, sensor noise, at ``camera_rate_hz``) are rendered and run through the whole compass
@@ -641,7 +641,7 @@ def _time_filter_calls(f: AttitudeFilter, sun_ned: NDArray, n: int, repeat: int,
     per["update_sun"] = max(per["update_sun"] - per.pop("sun_measurement"), 0.0)
     best = np.inf
     for k in range(max(1, repeat) + 1):  # the first run warms up
-        w = gyro - f.gyro_bias
+        w = np.linalg.solve(np.eye(3) + f.gyro_sensitivity, gyro - f.gyro_bias)  # the filter's rate
         steps = np.arange(1, n + 1)[:, None] * dt
         q_ahead = multiply(f.q_nb, from_rotvec(w * steps))
         meas = [sun_measurement(q) for q in q_ahead]
@@ -742,8 +742,7 @@ def bench_filter(repeat: int, n_flights: int | None = None, broad_paths: Iterabl
             head = _flights_head(r)
             rows.append(_rmse_row(head, r))
             rows.append((f"{head}: NEES mean / in 95 % band", f"{r['nees_mean']:.2f}, {100 * r['nees_in_95']:.0f} %"))
-    for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers, duration_s=RENDERED_FLIGHT_DURATION_S,
-                                       camera_rate_hz=RENDERED_CAMERA_HZ):
+    for r in evaluate_rendered_flights(RENDERED_FLIGHTS, workers=workers, camera_rate_hz=RENDERED_CAMERA_HZ):
         head = (f"filter full path {r['kind']} ({r['n_flights']} x {RENDERED_FLIGHT_DURATION_S:g} s, rendered 612x512 "
                 f"frames at {RENDERED_CAMERA_HZ:g} Hz through the compass, sun + horizon)")
         rows.append(_rmse_row(head, r))

@@ -156,7 +156,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from polnav.errors import PolnavError
-from polnav.filter.backend import corrected_rate_s
+from polnav.filter.backend import corrected_rate_s, sensitivity_of
 from polnav.filter.ekf import ErrorStateEKF
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import DEFAULT_IMU, G0, ImuNoise
@@ -484,7 +484,7 @@ class AttitudeFilter:
         """Estimated gyro sensitivity error ``S`` (3x3; ``omega_measured = (I + S) omega_true +
         bias``: scale factors on the diagonal, cross-axis terms off it), ``(I + C)^-1 - I``; zero
         when not estimated."""
-        return np.linalg.inv(np.eye(3) + np.reshape(self._be.c, (3, 3))) - np.eye(3)
+        return sensitivity_of(self._be.c)
 
     @property
     def P(self) -> np.ndarray:

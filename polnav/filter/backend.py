@@ -14,7 +14,7 @@ import numpy as np
 
 from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
-__all__ = ["NominalState", "corrected_rate_s", "inv_small"]
+__all__ = ["NominalState", "corrected_rate_s", "inv_small", "sensitivity_of"]
 
 #: the gyro correction of an ideal gyro (``C = 0``)
 C_ZERO = (0.0,) * 9
@@ -35,6 +35,14 @@ def corrected_rate_s(omega, b, c) -> tuple[float, float, float]:
     return (ux + c0 * ux + c1 * uy + c2 * uz,
             uy + c3 * ux + c4 * uy + c5 * uz,
             uz + c6 * ux + c7 * uy + c8 * uz)
+
+
+def sensitivity_of(c) -> np.ndarray:
+    """The gyro sensitivity error ``S = (I + C)^-1 - I`` (``omega_measured = (I + S) omega +
+    bias``) of a correction ``C``: a row-major 9-sequence gives a 3x3, an (n, 9) array (n, 3, 3)."""
+    c = np.asarray(c, dtype=np.float64)
+    eye = np.eye(3)
+    return np.linalg.inv(eye + c.reshape(c.shape[:-1] + (3, 3))) - eye
 
 
 def inv_small(S: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from polnav.filter.backend import sensitivity_of
 from polnav.filter.quaternion import euler_zyx_s
 
 __all__ = ["FilterHistory"]
@@ -81,9 +82,8 @@ class FilterHistory:
                       "P": (0, 6, 6), "innov": (0, 3), "innov_var": (0, 3)}
             out = {}
             for k, v in r.items():
-                if k == "gyro_sensitivity" and v:  # S = (I + C)^-1 - I
-                    eye = np.eye(3)
-                    out[k] = np.linalg.inv(eye + np.array(v, dtype=np.float64).reshape(-1, 3, 3)) - eye
+                if k == "gyro_sensitivity" and v:  # the rows hold C
+                    out[k] = sensitivity_of(v)
                 elif k == "innov_kind":
                     out[k] = np.array(v, dtype=str)
                 elif k == "accepted":

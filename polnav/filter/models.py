@@ -180,7 +180,7 @@ class VectorModel:
             raise PolnavError(f"{name}: covariance is singular (or not positive) in the tangent plane of the measured vector")
         # J = [[0, -1], [1, 0]] (m x t1 = t2, m x t2 = -t1): J Rt J.T
         self.R = np.array(((r11, -r01), (-r01, r00)))
-        self._rs = (r11, -r01, r00)
+        self._rs = (r11, -r01, r00)  # R[0, 0], R[0, 1], R[1, 1] as floats (turning_cov)
 
     @property
     def m(self) -> NDArray[np.float64]:
@@ -230,9 +230,9 @@ class VectorModel:
         wx, wy, wz = w
         a = ax * wx + ay * wy + az * wz
         b = bx * wx + by * wy + bz * wz
-        r00, r01, r11 = self._rs
-        ab = r01 + s2 * a * b
-        return np.array(((r00 + s2 * a * a, ab), (ab, r11 + s2 * b * b)))
+        R00, R01, R11 = self._rs
+        off = R01 + s2 * a * b
+        return np.array(((R00 + s2 * a * a, off), (off, R11 + s2 * b * b)))
 
     #: ``a - b`` (no wrapping: the ufunc itself, one call less per update)
     residual = staticmethod(np.subtract)
