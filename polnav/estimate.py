@@ -21,7 +21,7 @@ from polnav.compass.heading import NIGHT_ELEVATION_DEG, heading_from_sun
 from polnav.compass.horizon import estimate_roll_pitch
 from polnav.compass.sun_vector import estimate_sun_vector
 from polnav.errors import PolnavError
-from polnav.filter.observation import Observation
+from polnav.observations import RollPitchObservation, SunObservation
 from polnav.io.frames import read_frame, stack_paths
 from polnav.sun import solar_position
 
@@ -123,8 +123,8 @@ def estimate_frames(camera: Camera, frames: list[str], **kwargs: Any) -> list[di
 
 
 def sun_observation(record: dict[str, Any], camera: Camera, t: float, sun_ned: np.ndarray,
-                    t_arrival: float | None = None) -> Observation | None:
-    """An :func:`observe` record as the filter's sun :class:`~polnav.filter.observation.Observation`
+                    t_arrival: float | None = None) -> SunObservation | None:
+    """An :func:`observe` record as the filter's sun :class:`~polnav.observations.SunObservation`
     at exposure time ``t`` (s, IMU clock): ``z`` the unit sun vector in body, ``cov`` the compass
     covariance turned to body, ``R_body_camera C_camera R_body_camera^T`` (rank 2), ``ref`` the
     ephemeris sun in NED. ``None`` when the record has no fix or the sun/anti-sun choice stayed
@@ -134,16 +134,16 @@ def sun_observation(record: dict[str, Any], camera: Camera, t: float, sun_ned: n
     z = np.asarray(record["sun_body"], dtype=np.float64)
     R = camera.R_body_camera
     cov = R @ np.asarray(record["sun_cov_camera"], dtype=np.float64) @ R.T
-    return Observation(t=float(t), kind="sun", z=z / np.linalg.norm(z), cov=0.5 * (cov + cov.T),
-                       ref=np.asarray(sun_ned, dtype=np.float64), t_arrival=float(t if t_arrival is None else t_arrival))
+    return SunObservation(t=float(t), sun_body=z, cov_body=cov, sun_ned=sun_ned,
+                          t_arrival=float(t if t_arrival is None else t_arrival))
 
 
-def roll_pitch_observation(record: dict[str, Any], t: float, t_arrival: float | None = None) -> Observation | None:
+def roll_pitch_observation(record: dict[str, Any], t: float, t_arrival: float | None = None) -> RollPitchObservation | None:
     """The record's polarization-horizon roll/pitch as the filter's ``roll_pitch``
-    :class:`~polnav.filter.observation.Observation` (its reported sigmas, uncorrelated), or
+    :class:`~polnav.observations.SunObservation` (its reported sigmas, uncorrelated), or
     ``None`` when the horizon was not found."""
     if record["roll_deg"] is None:
         return None
     sig = np.deg2rad(np.asarray(record["roll_pitch_sigma_deg"], dtype=np.float64))
-    return Observation(t=float(t), kind="roll_pitch", z=np.deg2rad([record["roll_deg"], record["pitch_deg"]]),
-                       cov=np.diag(sig**2), t_arrival=float(t if t_arrival is None else t_arrival))
+    return RollPitchObservation(t=float(t), roll_pitch_rad=np.deg2rad([record["roll_deg"], record["pitch_deg"]]),
+                                cov_rad2=np.diag(sig**2), t_arrival=float(t if t_arrival is None else t_arrival))

@@ -36,7 +36,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from polnav.errors import PolnavError
-from polnav.filter import AttitudeFilter, FilterHistory, Observation, run_filter
+from polnav.filter import AttitudeFilter, FilterHistory, run_filter
+from polnav.observations import Observation, SunObservation
 from polnav.filter.models import tangent_basis, wrap_angle
 from polnav.filter.quaternion import (
     conjugate,
@@ -182,7 +183,7 @@ def sun_observations_from_truth(t: ArrayLike, q_nb: ArrayLike, sun_ned: ArrayLik
         zk = sk + tangent_basis(sk) @ abk
         zk /= np.linalg.norm(zk)
         cov = sigma**2 * (np.eye(3) - np.outer(zk, zk))
-        out.append(Observation(t=float(t[k]), kind="sun", z=zk, cov=cov, ref=sun, t_arrival=float(t[k]) + latency_s))
+        out.append(SunObservation(t=float(t[k]), sun_body=zk, cov_body=cov, sun_ned=sun, t_arrival=float(t[k]) + latency_s))
     return out
 
 

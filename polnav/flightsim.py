@@ -6,7 +6,7 @@
   samples of an IMU (:class:`ImuSpec`, presets from MEMS datasheets) shaken by airframe
   vibration.
 * :func:`sun_observations`, :func:`heading_observations`, :func:`roll_pitch_observations` --
-  the fast path: camera-rate :class:`~polnav.filter.observation.Observation` drawn from the
+  the fast path: camera-rate :class:`~polnav.observations.Observation` drawn from the
   observation model with the compass' sigma, optional outliers and latency.
 * :func:`rendered_observations` -- the full path: each camera frame rendered at the true
   attitude and run through the compass (:func:`polnav.estimate.observe`).
@@ -52,7 +52,7 @@ from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
 from polnav.filter.imu_noise import IMU_PRESETS as IMU_NOISE
-from polnav.filter.observation import Observation
+from polnav.observations import Observation, SunObservation, make_observation
 from polnav.sun import solar_position
 from polnav.timeconv import to_posix_seconds
 
@@ -652,7 +652,7 @@ def sun_observations(flight: Flight, rate_hz: float = 10.0, sigma_deg: float = D
     z /= np.linalg.norm(z, axis=1, keepdims=True)
     cov = sigma**2 * (np.eye(3) - z[:, :, None] * z[:, None, :])
     err = np.arccos(np.clip(np.sum(z * truth, axis=1), -1.0, 1.0))
-    obs = [Observation(t=float(t[i]), kind="sun", z=z[i], cov=cov[i], ref=s_ned[i], t_arrival=float(t[i]) + lat)
+    obs = [SunObservation(t=float(t[i]), sun_body=z[i], cov_body=cov[i], sun_ned=s_ned[i], t_arrival=float(t[i]) + lat)
            for i in range(len(t))]
     return SimObservations(obs, outlier=mask, truth=truth, error_rad=err)
 
@@ -717,7 +717,7 @@ def roll_pitch_observations(flight: Flight, rate_hz: float = 10.0,
     x0 = ts * n[0]
     x = lfilter([np.sqrt(1.0 - a * a) * ts], [1.0, -a], n[1:], axis=0, zi=(a * x0)[None, :])[0]
     x = np.concatenate([x0[None, :], x])
-    out = [replace(o, z=o.z + x[i]) for i, o in enumerate(obs)]
+    out = [make_observation(o.kind, o.t, o.z + x[i], o.cov, o.ref, o.t_arrival) for i, o in enumerate(obs)]
     return SimObservations(out, outlier=obs.outlier, truth=obs.truth, error_rad=np.linalg.norm(_wrap(
         np.array([o.z for o in out]) - obs.truth), axis=1))
 
@@ -736,7 +736,7 @@ def _scalar_like(t: NDArray, truth: NDArray, sig: NDArray, kind: str, frac: floa
     if kind == "heading":
         z = np.mod(z, 2 * np.pi)
     err = np.linalg.norm(_wrap(z - truth), axis=1)
-    obs = [Observation(t=float(t[i]), kind=kind, z=z[i], cov=np.diag(sig[i] ** 2), t_arrival=float(t[i]) + lat)
+    obs = [make_observation(kind, float(t[i]), z[i], np.diag(sig[i] ** 2), t_arrival=float(t[i]) + lat)
            for i in range(len(t))]
     return SimObservations(obs, outlier=mask, truth=truth, error_rad=err)
 

@@ -168,7 +168,7 @@ def test_observation_status_matches_the_filter_innovations():
     acc = np.tile([0.0, 0.0, -9.80665], (n, 1))
     obs = sun_observations_from_truth(t, q, rate_hz=10.0, sigma_deg=0.2, seed=2, latency_s=0.05)
     bad = 40
-    obs[bad] = dataclasses.replace(obs[bad], z=-obs[bad].z)  # 180 deg off
+    obs[bad] = dataclasses.replace(obs[bad], sun_body=-obs[bad].sun_body)  # 180 deg off
     hist = run_filter(t, np.zeros((n, 3)), acc, obs, kind="ekf")
     status = _obs_status(hist, obs)
     assert status[0] == -1  # the first sun vector initializes the filter (TRIAD), no innovation

@@ -15,10 +15,10 @@ from polnav.filter import (
     AttitudeFilter,
     FilterHistory,
     ImuNoise,
-    Observation,
     run_filter,
 )
 from polnav.filter import quaternion as Q
+from polnav.observations import make_observation
 
 DEG = math.pi / 180
 G = 9.80665
@@ -60,7 +60,7 @@ class Truth:
             if sigma > 0:
                 m = m + sigma * (P @ self.rng.normal(size=3))
                 m /= np.linalg.norm(m)
-            out.append(Observation(t=tk, kind="sun", z=m, cov=cs**2 * P, ref=SUN_NED, t_arrival=tk + latency))
+            out.append(make_observation("sun", tk, m, cs**2 * P, SUN_NED, t_arrival=tk + latency))
         return out
 
 
@@ -75,7 +75,7 @@ def run_late_and_now(tr, acc, **kw):
     accepted, the end state equal to the on-time run's (to 1e-6 of its sigma), and the states
     recorded while they waited different (latency mattered)."""
     late = tr.sun_obs(sigma=0.3 * DEG, offset=0.0021, latency=0.2)
-    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
+    now = [make_observation(o.kind, o.t, o.z, o.cov, o.ref) for o in late]
     h0 = run_filter(tr.t, tr.gyro, acc, now, **kw)
     h1 = run_filter(tr.t, tr.gyro, acc, late, **kw)
     assert h1.health["delayed"] == len(late) and h1.health["sun_accepted"] == len(late)
@@ -161,7 +161,7 @@ def test_gating_rejects_outliers_and_counts_them(kind):
     for i in bad:  # a 20-degree wrong sun vector (e.g. a cloud edge)
         o = obs[i]
         z = Rotation.from_rotvec([0, 0, 20 * DEG]).apply(o.z)
-        obs[i] = Observation(t=o.t, kind="sun", z=z, cov=o.cov, ref=o.ref)
+        obs[i] = make_observation("sun", o.t, z, o.cov, o.ref)
     h = run_filter(tr.t, tr.gyro, tr.acc(), obs, kind=kind, q_nb0=tr.q(0.0))
     ht = run_filter(tr.t, tr.gyro, tr.acc(), [o for i, o in enumerate(obs) if i not in bad], kind=kind, q_nb0=tr.q(0.0))
     assert h.health["sun_rejected"] == len(bad)
@@ -621,8 +621,7 @@ def test_realignment_waits_for_two_rejected_observations_that_agree():
     wrong = Q.multiply(Q.from_rotvec([0, 0, 60 * DEG]), tr.q(0.0))
     obs = tr.sun_obs(sigma=0.1 * DEG)
     bad = obs[4]  # the fifth: 30 deg off about the body's x axis
-    obs[4] = Observation(t=bad.t, kind="sun", z=Q.rotate(Q.from_rotvec([30 * DEG, 0, 0]), bad.z), cov=bad.cov,
-                         ref=bad.ref)
+    obs[4] = make_observation("sun", bad.t, Q.rotate(Q.from_rotvec([30 * DEG, 0, 0]), bad.z), bad.cov, bad.ref)
     f = AttitudeFilter("ekf", init_attitude_sigma_deg=1.0, realign_after=5, gravity_rate_tol=10.0)
     f.initialize(wrong, t=0.0)
     _spin_run(f, tr, obs, tr.acc(sigma=0.02))
@@ -639,8 +638,7 @@ def test_roll_pitch_realignment_recovers_a_wrong_tilt():
     obs = []
     for tk in np.arange(0.0, 3.0, 0.1):
         r, p, _ = Q.to_euler_zyx(tr.q(tk))
-        obs.append(Observation(t=float(tk), kind="roll_pitch", z=np.array([float(r), float(p)]),
-                               cov=np.eye(2) * (0.2 * DEG) ** 2))
+        obs.append(make_observation("roll_pitch", float(tk), [float(r), float(p)], np.eye(2) * (0.2 * DEG) ** 2))
     f = AttitudeFilter("ekf", init_attitude_sigma_deg=1.0, realign_after=5)
     f.initialize(wrong, t=0.0)
     k = 0
@@ -671,9 +669,9 @@ def test_a_start_from_late_observations_begins_at_their_time():
     late = tr.sun_obs(sigma=0.1 * DEG, latency=0.2)
     for tk in np.arange(0.0, tr.t[-1] - 0.2, 0.1):
         r, p, _ = Q.to_euler_zyx(tr.q(tk))
-        late.append(Observation(t=float(tk), kind="roll_pitch", z=np.array([float(r), float(p)]) + 0.1 * DEG,
-                                cov=np.eye(2) * (0.2 * DEG) ** 2, t_arrival=float(tk) + 0.2))
-    now = [Observation(t=o.t, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref) for o in late]
+        late.append(make_observation("roll_pitch", float(tk), np.array([float(r), float(p)]) + 0.1 * DEG,
+                                         np.eye(2) * (0.2 * DEG) ** 2, t_arrival=float(tk) + 0.2))
+    now = [make_observation(o.kind, o.t, o.z, o.cov, o.ref) for o in late]
     h0 = run_filter(tr.t, tr.gyro, None, now, kind="ekf")
     h1 = run_filter(tr.t, tr.gyro, None, late, kind="ekf")
     assert h0.health["init_source"] == h1.health["init_source"] == "roll_pitch+sun"
@@ -756,7 +754,7 @@ def test_timestamp_uncertainty_keeps_fast_turns_from_rejecting_good_fixes(kind):
     gate's probability says, and the attitude error stays within a few sigma."""
     tr = Truth(w=(3.0, -4.0, 8.5), rate=400.0, T=6.0, seed=2)
     jitter = np.random.default_rng(3).normal(0.0, 0.002, 60)
-    late = [Observation(t=o.t + dt, kind=o.kind, z=o.z, cov=o.cov, ref=o.ref)
+    late = [make_observation(o.kind, o.t + dt, o.z, o.cov, o.ref)
             for o, dt in zip(tr.sun_obs(every=0.1, sigma=0.1 * DEG, t0=0.05), jitter)]
     rejected = {}
     for st in (0.0, 0.002):

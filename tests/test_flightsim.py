@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from polnav.errors import PolnavError
-from polnav.filter.observation import Observation
+from polnav.observations import Observation
 from polnav.flightsim import (
     BMI088,
     GRAVITY_M_S2,

@@ -8,16 +8,13 @@ units. See :mod:`polnav.filter.attitude` for the behaviour (gating, realignment,
 from polnav.filter.attitude import AttitudeFilter, run_filter, triad
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import DEFAULT_IMU, IMU_PRESETS, ImuNoise
-from polnav.filter.observation import OBSERVATION_KINDS, Observation
 
 __all__ = [
     "DEFAULT_IMU",
     "IMU_PRESETS",
-    "OBSERVATION_KINDS",
     "AttitudeFilter",
     "FilterHistory",
     "ImuNoise",
-    "Observation",
     "run_filter",
     "triad",
 ]

@@ -171,7 +171,7 @@ from polnav.filter.models import (
     tangent_basis,
     wrap_angle,
 )
-from polnav.filter.observation import Observation
+from polnav.observations import Observation
 from polnav.filter.quaternion import (
     angle_s,
     conjugate_s,
@@ -807,7 +807,7 @@ class AttitudeFilter:
         return accepted
 
     def update(self, obs: Observation) -> bool:
-        """Fuse an :class:`~polnav.filter.observation.Observation` at its own time ``obs.t``."""
+        """Fuse an :class:`~polnav.observations.Observation` at its own time ``obs.t``."""
         if not isinstance(obs, Observation):
             raise PolnavError(f"update() takes an Observation, got {type(obs).__name__}")
         k = obs.kind

@@ -1,0 +1,261 @@
+"""Typed observations: the seam between what measures attitude (the compass, an accelerometer, a
+magnetometer, a simulator) and the filter that fuses it.
+
+Each type names its value, its covariance and its frame (docs/conventions.md): vectors in the
+body frame (FRD) end in ``_body``, references in ``_ned``, angles in radians, covariances in the
+value's units squared. ``t`` is the measurement time (a camera's exposure), ``t_arrival`` the
+time it reaches the filter (later by the processing latency; defaults to ``t``), both seconds
+on the IMU's clock. Every observation also exposes the generic ``kind``, ``z``, ``cov`` and
+``ref`` that the filter's models take.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from polnav.errors import PolnavError
+
+__all__ = [
+    "OBSERVATION_TYPES",
+    "GravityObservation",
+    "HeadingObservation",
+    "MagObservation",
+    "Observation",
+    "RollPitchObservation",
+    "SunObservation",
+    "make_observation",
+]
+
+
+def _vector(v: ArrayLike, n: int, what: str, *, unit: bool = False) -> NDArray[np.float64]:
+    a = np.atleast_1d(np.asarray(v, dtype=np.float64))
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise PolnavError(f"{what} must be {n} finite numbers, got {np.asarray(v).tolist()}")
+    if unit:
+        norm = float(np.linalg.norm(a))
+        if norm == 0.0:
+            raise PolnavError(f"{what} must be a non-zero vector")
+        a = a / norm
+    return a
+
+
+def _covariance(c: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
+    a = np.atleast_2d(np.asarray(c, dtype=np.float64))
+    if a.shape != (n, n) or not np.all(np.isfinite(a)):
+        raise PolnavError(f"{what} must be a finite {n}x{n} matrix, got shape {a.shape}")
+    a = 0.5 * (a + a.T)
+    if np.linalg.eigvalsh(a)[0] < -1e-12 * max(1.0, float(np.abs(a).max())):
+        raise PolnavError(f"{what} must be positive semi-definite")
+    return a
+
+
+@dataclass(frozen=True, kw_only=True)
+class Observation:
+    """What every observation has: ``t`` and ``t_arrival`` (s, IMU clock); subclasses add the
+    value, its covariance and, where the model needs one, the NED reference."""
+
+    t: float
+    t_arrival: float = field(default=math.nan)
+
+    kind: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        t = float(self.t)
+        if not math.isfinite(t):
+            raise PolnavError(f"observation time must be finite, got {self.t}")
+        ta = float(self.t_arrival)
+        ta = t if math.isnan(ta) else ta
+        if not math.isfinite(ta) or ta < t:
+            raise PolnavError(f"observation arrives ({ta}) before it was taken ({t})")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "t_arrival", ta)
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        """The measured value as the filter's models take it."""
+        raise NotImplementedError
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        """The covariance of :attr:`z`."""
+        raise NotImplementedError
+
+    @property
+    def ref(self) -> NDArray[np.float64] | None:
+        """The NED reference the value is compared with, where the model needs one."""
+        return None
+
+    def delayed(self, t_arrival: float) -> Observation:
+        """The same observation arriving at ``t_arrival``."""
+        return replace(self, t_arrival=t_arrival)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SunObservation(Observation):
+    """The sun's direction in body, ``sun_body`` (unit), with ``cov_body`` (3x3, rad^2; rank 2
+    in the tangent plane of ``sun_body`` as the compass gives it) and the ephemeris sun in NED,
+    ``sun_ned`` (unit)."""
+
+    sun_body: NDArray[np.float64]
+    cov_body: NDArray[np.float64]
+    sun_ned: NDArray[np.float64]
+
+    kind: ClassVar[str] = "sun"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "sun_body", _vector(self.sun_body, 3, "sun_body", unit=True))
+        object.__setattr__(self, "cov_body", _covariance(self.cov_body, 3, "sun cov_body"))
+        object.__setattr__(self, "sun_ned", _vector(self.sun_ned, 3, "sun_ned", unit=True))
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        return self.sun_body
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        return self.cov_body
+
+    @property
+    def ref(self) -> NDArray[np.float64]:
+        return self.sun_ned
+
+
+@dataclass(frozen=True, kw_only=True)
+class HeadingObservation(Observation):
+    """The heading ``heading_rad`` (ZYX yaw, from north toward east) with variance ``var_rad2``."""
+
+    heading_rad: float
+    var_rad2: float
+
+    kind: ClassVar[str] = "heading"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        h, v = float(self.heading_rad), float(self.var_rad2)
+        if not (math.isfinite(h) and math.isfinite(v) and v > 0):
+            raise PolnavError(f"heading observation needs a finite heading and a variance > 0, got {h}, {v}")
+        object.__setattr__(self, "heading_rad", h)
+        object.__setattr__(self, "var_rad2", v)
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        return np.array([self.heading_rad])
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        return np.array([[self.var_rad2]])
+
+
+@dataclass(frozen=True, kw_only=True)
+class RollPitchObservation(Observation):
+    """Roll and pitch (ZYX, radians) as ``roll_pitch_rad`` (2,) with their full 2x2 ``cov_rad2``
+    (order roll, pitch), as the polarization horizon gives them."""
+
+    roll_pitch_rad: NDArray[np.float64]
+    cov_rad2: NDArray[np.float64]
+
+    kind: ClassVar[str] = "roll_pitch"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        rp = _vector(self.roll_pitch_rad, 2, "roll_pitch_rad")
+        if abs(rp[0]) > math.pi or abs(rp[1]) > 0.5 * math.pi:
+            raise PolnavError(f"roll must be in [-pi, pi] and pitch in [-pi/2, pi/2], got {rp.tolist()}")
+        object.__setattr__(self, "roll_pitch_rad", rp)
+        object.__setattr__(self, "cov_rad2", _covariance(self.cov_rad2, 2, "roll/pitch cov_rad2"))
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        return self.roll_pitch_rad
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        return self.cov_rad2
+
+
+@dataclass(frozen=True, kw_only=True)
+class GravityObservation(Observation):
+    """An accelerometer's specific force in body, ``acc_body_m_s2``, with ``cov_m2_s4`` (3x3)."""
+
+    acc_body_m_s2: NDArray[np.float64]
+    cov_m2_s4: NDArray[np.float64]
+
+    kind: ClassVar[str] = "gravity"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "acc_body_m_s2", _vector(self.acc_body_m_s2, 3, "acc_body_m_s2"))
+        object.__setattr__(self, "cov_m2_s4", _covariance(self.cov_m2_s4, 3, "gravity cov_m2_s4"))
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        return self.acc_body_m_s2
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        return self.cov_m2_s4
+
+
+@dataclass(frozen=True, kw_only=True)
+class MagObservation(Observation):
+    """A magnetometer's field in body, ``mag_body``, with ``cov_body`` (3x3, its units squared)
+    and the reference field in NED, ``mag_ned`` (same units)."""
+
+    mag_body: NDArray[np.float64]
+    cov_body: NDArray[np.float64]
+    mag_ned: NDArray[np.float64]
+
+    kind: ClassVar[str] = "mag"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "mag_body", _vector(self.mag_body, 3, "mag_body"))
+        object.__setattr__(self, "cov_body", _covariance(self.cov_body, 3, "mag cov_body"))
+        object.__setattr__(self, "mag_ned", _vector(self.mag_ned, 3, "mag_ned"))
+
+    @property
+    def z(self) -> NDArray[np.float64]:
+        return self.mag_body
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        return self.cov_body
+
+    @property
+    def ref(self) -> NDArray[np.float64]:
+        return self.mag_ned
+
+
+#: kind -> observation type
+OBSERVATION_TYPES: dict[str, type[Observation]] = {
+    c.kind: c for c in (SunObservation, HeadingObservation, RollPitchObservation, GravityObservation, MagObservation)
+}
+
+
+def make_observation(kind: str, t: float, z: ArrayLike, cov: ArrayLike, ref: ArrayLike | None = None,
+                     t_arrival: float = math.nan) -> Observation:
+    """The observation of ``kind`` from the generic ``z``, ``cov`` and ``ref`` (the inverse of the
+    ``z`` / ``cov`` / ``ref`` properties), for code that handles every kind alike."""
+    if kind not in OBSERVATION_TYPES:
+        raise PolnavError(f"unknown observation kind {kind!r}; known: {', '.join(OBSERVATION_TYPES)}")
+    if kind in ("sun", "mag") and ref is None:
+        raise PolnavError(f"a {kind} observation needs its NED reference (ref)")
+    zz = np.atleast_1d(np.asarray(z, dtype=np.float64))
+    cc = np.atleast_2d(np.asarray(cov, dtype=np.float64))
+    if kind == "sun":
+        return SunObservation(t=t, t_arrival=t_arrival, sun_body=zz, cov_body=cc, sun_ned=ref)
+    if kind == "heading":
+        if zz.shape != (1,) or cc.shape != (1, 1):
+            raise PolnavError(f"a heading observation has one value and a 1x1 cov, got {zz.shape}, {cc.shape}")
+        return HeadingObservation(t=t, t_arrival=t_arrival, heading_rad=float(zz[0]), var_rad2=float(cc[0, 0]))
+    if kind == "roll_pitch":
+        return RollPitchObservation(t=t, t_arrival=t_arrival, roll_pitch_rad=zz, cov_rad2=cc)
+    if kind == "gravity":
+        return GravityObservation(t=t, t_arrival=t_arrival, acc_body_m_s2=zz, cov_m2_s4=cc)
+    return MagObservation(t=t, t_arrival=t_arrival, mag_body=zz, cov_body=cc, mag_ned=ref)
