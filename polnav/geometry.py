@@ -15,6 +15,36 @@ from polnav.errors import PolnavError
 #: Default camera mounting: looking straight up, image +x along body forward.
 R_BODY_CAMERA_UP = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 
+#: Standard gravity (m/s^2), the one constant for every part of polnav.
+STANDARD_GRAVITY_M_S2 = 9.80665
+
+
+def wrap_angle(angle_rad: ArrayLike) -> NDArray[np.float64]:
+    """Angles wrapped to ``[-pi, pi)`` (radians; for degrees use ``wrap_angle_deg``)."""
+    return (np.asarray(angle_rad, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def wrap_angle_deg(angle_deg: ArrayLike) -> NDArray[np.float64]:
+    """Angles wrapped to ``[-180, 180)`` degrees."""
+    return (np.asarray(angle_deg, dtype=np.float64) + 180.0) % 360.0 - 180.0
+
+
+def wrap_axial(angle_rad: ArrayLike) -> NDArray[np.float64]:
+    """An axial angle (modulo pi, as an AoP) into ``(-pi/2, pi/2]``."""
+    return np.pi / 2 - np.mod(np.pi / 2 - np.asarray(angle_rad, dtype=np.float64), np.pi)
+
+
+def tangent_basis(m: ArrayLike) -> NDArray[np.float64]:
+    """Orthonormal tangent bases of unit vectors ``m`` (..., 3): shape (..., 3, 2), columns
+    ``t1``, ``t2 = m x t1``, so that ``(m, t1, t2)`` is right-handed. ``t1`` is ``m`` crossed
+    with the coordinate axis least aligned with it (continuous away from those switches)."""
+    m = np.asarray(m, dtype=np.float64)
+    k = np.argmin(np.abs(m), axis=-1)
+    axis = np.eye(3)[k]
+    t1 = np.cross(m, axis)
+    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
+    return np.stack([t1, np.cross(m, t1)], axis=-1)
+
 
 def unit(v: ArrayLike, axis: int = -1) -> NDArray[np.float64]:
     """``v / |v|`` along ``axis``; zero vectors become NaN rather than a silent zero."""
