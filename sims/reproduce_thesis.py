@@ -1,16 +1,15 @@
 """Reproduce the configurations of the thesis' chapter 5 tables (Shabayek 2012) with polnav's
-reconstruction of its algorithms (:mod:`polnav.compass.thesis`) and print our numbers as
+reconstruction of its algorithms (:mod:`sims.thesis`) and print our numbers as
 Markdown tables.
 
-The thesis' own values are not available here: every table has a "thesis" column reading
-"n/a (table not available)"; the comparison awaits the thesis tables. What is reproduced is the
-configuration as the issue describes it; the rest is ours:
+Every table has a "thesis" column for the thesis' own values. What is reproduced is the
+configuration as described; the rest is ours:
 
 * Table 5.1: latitude 66 N, longitude 18 E, 5 July 2012, local time GMT+1 (UTC = local - 1 h),
   06:00 to 18:00 local every 2 h; sun by polnav's SPA (:mod:`polnav.sun`); noise-free simulated
   128 x 128 and 256 x 256 images of a Rayleigh sky (p_max = 1, uniform luminance) seen by a
   zenith-looking fisheye with a 0/45/90 deg analyzer stack (the thesis' 3-CCD camera), 16 bit
-  (:func:`~polnav.compass.thesis.thesis_simulation_camera`; our choice of lens and bit depth),
+  (:func:`~sims.thesis.thesis_simulation_camera`; our choice of lens and bit depth),
   on a level vehicle facing north. Solar azimuth by algorithm 5.6 ("from east", the thesis'
   convention, azimuth_from_north - 90), zenith by 5.7 (the +-45 deg contours) and 5.8 (DoP > 0.4).
 * Tables 5.2 to 5.5: the same place and day, the thesis' image noise (MATLAB ``imnoise`` on each
@@ -19,9 +18,9 @@ configuration as the issue describes it; the rest is ours:
   speckle, azimuth and zenith), mean and maximum absolute errors over the hours and seeds.
 * Figures 5.9 to 5.11: the sun of 12:00 local; a 25 deg yaw (5.9, 5.10, 5.11), 10 deg about x
   then 20 deg about z (5.12, pitch pinned at 0), 5 / 15 / 25 deg about x / y / z (5.13); the
-  bounds are ours (the thesis' are not at hand). 5.13 is also run with wide bounds to show that
+  bounds are ours. 5.13 is also run with wide bounds to show that
   the rotation about the sun axis is unobservable from the pattern (see
-  :func:`~polnav.compass.thesis.attitude_from_pattern`).
+  :func:`~sims.thesis.attitude_from_pattern`).
 
 Run: ``python sims/reproduce_thesis.py [--quick]`` (about 20 s; ``--quick`` about 5 s).
 """
@@ -29,22 +28,27 @@ Run: ``python sims/reproduce_thesis.py [--quick]`` (about 20 s; ``--quick`` abou
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from datetime import UTC, datetime, timedelta
+from pathlib import Path
 
 import numpy as np
 
+if __package__ in (None, ""):  # run as ``python sims/reproduce_thesis.py``: the repository root on the path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 from polnav.camera.inverse import stokes_image
 from polnav.camera.render import NoiseSpec, Scene, render_frames
-from polnav.compass import thesis as T
 from polnav.geometry import euler_zyx_to_matrix
 from polnav.sky.rayleigh import RayleighSky
 from polnav.sun import solar_position
+import sims.thesis as T
 
 LAT_DEG, LON_DEG = 66.0, 18.0
 GMT_OFFSET_H = 1
 SKY = RayleighSky(dop_max=1.0, luminance="uniform")
-NA = "n/a (table not available)"
+NA = "n/a"
 
 
 def utc_of_local(hour: int) -> datetime:
@@ -189,7 +193,7 @@ def main() -> None:
     else:
         sizes, hours, seeds = (128, 256), tuple(range(6, 19, 2)), 3
         levels = {"gaussian": (1e-5, 1e-4, 1e-3, 1e-2, 5e-2), "speckle": (1e-3, 1e-2, 5e-2, 1e-1)}
-    print("## polnav reproduction of Shabayek 2012, chapter 5 (thesis values: not available here)\n")
+    print("## polnav reproduction of Shabayek 2012, chapter 5\n")
     table_5_1(sizes, hours)
     noise_tables(sizes[0], hours, levels, seeds)
     attitude_tables(sizes[0])

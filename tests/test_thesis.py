@@ -1,4 +1,4 @@
-"""The thesis' algorithms 5.6 to 5.13 (polnav.compass.thesis) on noise-free rendered Rayleigh
+"""The thesis' algorithms 5.6 to 5.13 (sims.thesis) on noise-free rendered Rayleigh
 skies: the truths are the sun and attitude the renderer was given, independent of the
 estimators (which see only the rendered frames)."""
 
@@ -9,16 +9,18 @@ import pytest
 
 from polnav.camera.inverse import stokes_image
 from polnav.camera.render import NoiseSpec, Scene, render_frames
-from polnav.compass import thesis as T
 from polnav.errors import PolnavError
 from polnav.geometry import (
     direction_ned,
     euler_zyx_to_matrix,
     matrix_to_euler_zyx,
     rotate_about_axis,
+    wrap_axial,
 )
-from polnav.sky.rayleigh import RayleighSky, thesis_aop, wrap_half_pi
+from polnav.sky.rayleigh import RayleighSky, thesis_aop
 from polnav.sky.unpolarized import UnpolarizedSky
+import sims.thesis as T
+from sims.thesis.attitude import _pattern_cost
 
 SIZE = 128
 #: Focal length of the 128 x 128 fisheye (the preset's 520 px scaled to a 512-row sensor, then
@@ -89,7 +91,7 @@ def test_local_frame_aop_of_rayleigh_e_vectors_is_thesis_eq_3_2():
     e_ned *= rng.choice([-1.0, 1.0], (500, 1)) / np.linalg.norm(e_ned, axis=1, keepdims=True)  # sign-free
     alpha, z, a = T.local_frame_aop(e_ned @ R_nc, d_ned @ R_nc, R_nc)
     want = thesis_aop(z, a, zs, as_)
-    assert np.abs(wrap_half_pi(alpha - want)).max() < 1e-9
+    assert np.abs(wrap_axial(alpha - want)).max() < 1e-9
     assert np.allclose(direction_ned(z, a), d_ned)
 
 
@@ -246,7 +248,7 @@ def test_three_angles_leave_the_turn_about_the_sun_free():
     assert fix.rms_residual_rad < np.deg2rad(0.05)
     # the degeneracy itself: the attitude turned about the sun axis has the same cost
     e, d = img.e_vectors()[img.dop > 0.4], img.rays[img.dop > 0.4]
-    f = T._pattern_cost(e, d, CAM.R_body_camera, ZS, AS)
+    f = _pattern_cost(e, d, CAM.R_body_camera, ZS, AS)
     R_turned = np.swapaxes(rotate_about_axis(R_true.T, SUN, 0.3), -1, -2)
     assert f(*matrix_to_euler_zyx(R_turned)) == pytest.approx(f(*np.deg2rad([5, 15, 25])), abs=1e-6)
     assert f(*np.deg2rad([5, 15, 30])) > 100 * f(*np.deg2rad([5, 15, 25])) + 1e-3
