@@ -1,5 +1,6 @@
-"""Gyroscope (and accelerometer) noise from datasheet units, and the discrete process noise of
-the attitude error state.
+"""Gyroscope (and accelerometer) noise densities, from a part's datasheet
+(:class:`polnav.imu.ImuDatasheet`) or datasheet units, and the discrete process noise of the
+attitude error state.
 
 Continuous-time model (body frame, FRD)::
 
@@ -24,8 +25,6 @@ plus the gyro's sensitivity errors (scale factor and cross-axis, ``gyro_scale_si
 fraction): they turn a rate ``|w|`` into an error rate ``gyro_scale_sigma |w|`` that persists
 (correlated, not white) between absolute fixes; it is covered as a white rate noise of density
 ``gyro_scale_sigma |w| sqrt(SCALE_TAU_S)``, i.e. ``Q_tt += (gyro_scale_sigma |w|)^2 dt SCALE_TAU_S``.
-A hand-held IMU turning at 25 rad/s (BROAD) with a 1 % sensitivity error drifts 0.25 rad/s: the
-datasheet noise alone would make every sun fix after such a turn look like an outlier.
 
 With the sensitivity estimated (the 15-state filter, error ``[dtheta, dbias, dC]``, ``dC`` the
 gyro correction ``C`` of :mod:`polnav.filter.backend` row-major) that term is left out: the error
@@ -45,11 +44,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
+from polnav.geometry import STANDARD_GRAVITY_M_S2 as G0
+from polnav.imu import IMU_DATASHEETS, ImuDatasheet, imu_datasheet
 
-__all__ = ["IMU_PRESETS", "ImuNoise"]
+__all__ = ["DEFAULT_IMU", "IMU_PRESETS", "ImuNoise"]
 
 DEG = math.pi / 180.0
-G0 = 9.80665
 #: Correlation time (s) over which a sensitivity error is taken to act (about the time between
 #: absolute fixes, and the time a manoeuvre lasts).
 SCALE_TAU_S = 1.0
@@ -118,12 +118,20 @@ class ImuNoise:
                    gyro_scale_sigma=float(gyro_scale_pct) / 100.0, source=source)
 
     @classmethod
+    def from_imu(cls, sheet: ImuDatasheet) -> ImuNoise:
+        """The noise densities of a part's datasheet (:class:`polnav.imu.ImuDatasheet`): its gyro
+        and accelerometer noise densities, gyro bias random walk and gyro sensitivity sigma."""
+        if not isinstance(sheet, ImuDatasheet):
+            raise PolnavError(f"from_imu takes a polnav.imu.ImuDatasheet, got {type(sheet).__name__}")
+        return cls(gyro_noise=sheet.gyro_noise_density_rad_s_rthz, gyro_bias_walk=sheet.gyro_bias_walk_rad_s_rts,
+                   acc_noise=sheet.accel_noise_density_m_s2_rthz, gyro_scale_sigma=sheet.gyro_sensitivity_sigma,
+                   source=sheet.source)
+
+    @classmethod
     def preset(cls, name: str) -> ImuNoise:
-        """One of :data:`IMU_PRESETS` (case-insensitive)."""
-        key = name.lower().replace("_", "-")
-        if key not in IMU_PRESETS:
-            raise PolnavError(f"unknown IMU preset {name!r}; known: {', '.join(IMU_PRESETS)}")
-        return IMU_PRESETS[key]
+        """The noise of a known part (:func:`polnav.imu.imu_datasheet`: case, ``-`` and ``_``
+        ignored)."""
+        return IMU_PRESETS[imu_datasheet(name).key]
 
     def discrete_q(self, dt: float, out: NDArray[np.float64] | None = None,
                    rate_rad_s: float = 0.0) -> NDArray[np.float64]:
@@ -151,42 +159,8 @@ class ImuNoise:
         return out
 
 
-#: Presets with their sources (figures are the datasheets' typical values). The sensitivity
-#: error is the spread of the datasheets' scale-factor tolerance and cross-axis sensitivity
-#: before the autopilot's own calibration (assumed: about 0.5 to 1 % and 1 to 2 % for the
-#: class), as the per-axis sigma of an isotropic error rate: a scale error uniform in +-s and
-#: cross-axis terms uniform in +-c (:class:`polnav.flightsim.ImuSpec`) turn a rate ``w`` about
-#: one axis into an error vector of variance ``(s^2 + 2 c^2) w^2 / 3``, i.e. a per-axis sigma of
-#: ``sqrt((s^2 + 2 c^2) / 9)``: 0.5 % for +-0.5 % / +-1 %, 0.58 % for +-1 % / +-1 %.
-IMU_PRESETS: dict[str, ImuNoise] = {
-    # TDK InvenSense ICM-42688-P datasheet (DS-000347): gyro rate noise spectral density
-    # 0.0028 deg/s/sqrt(Hz), accelerometer noise 70 ug/sqrt(Hz). Datasheets give no bias random
-    # walk; we take 1.7e-3 deg/s/sqrt(s) (3e-5 rad/s/sqrt(s)), assumed for a consumer part: 1.5
-    # times the ADIS16448's 1.94e-5 rad/s^2/sqrt(Hz) of the EuRoC MAV dataset's sensor.yaml, an
-    # industrial MEMS. Sensitivity +-0.5 %, cross-axis +-1 % (assumed).
-    "icm-42688-p": ImuNoise.from_datasheet(
-        gyro_noise_dps_rthz=0.0028,
-        bias_walk_dps_rts=1.7e-3,
-        acc_noise_ug_rthz=70.0,
-        gyro_scale_pct=0.5,
-        source="TDK ICM-42688-P datasheet: gyro 0.0028 dps/rtHz, accel 70 ug/rtHz; bias walk 1.7e-3 dps/rts "
-               "(assumed), sensitivity error 0.5 % per axis (assumed +-0.5 % scale, +-1 % cross-axis)",
-    ),
-    # Bosch BMI088 datasheet (BST-BMI088-DS001): gyro rate noise density 0.014 deg/s/sqrt(Hz),
-    # accelerometer noise density 175 ug/sqrt(Hz). Bias random walk 2.9e-3 deg/s/sqrt(s)
-    # (5e-5 rad/s/sqrt(s), assumed: 2.6 times EuRoC's ADIS16448, for a part with five times
-    # the ICM-42688-P's noise; Bosch's bias instability of about 2 deg/h would give 2.4e-4 by
-    # from_datasheet(bias_instability_deg_h=2), a floor the airframe's temperature swings
-    # exceed). Sensitivity +-1 %, cross-axis +-1 % (assumed).
-    "bmi088": ImuNoise.from_datasheet(
-        gyro_noise_dps_rthz=0.014,
-        bias_walk_dps_rts=2.9e-3,
-        acc_noise_ug_rthz=175.0,
-        gyro_scale_pct=0.58,
-        source="Bosch BMI088 datasheet: gyro 0.014 dps/rtHz, accel 175 ug/rtHz; bias walk 2.9e-3 dps/rts "
-               "(assumed), sensitivity error 0.58 % per axis (assumed +-1 % scale, +-1 % cross-axis)",
-    ),
-}
+#: The noise of every part in :data:`polnav.imu.IMU_DATASHEETS`, by the same keys.
+IMU_PRESETS: dict[str, ImuNoise] = {key: ImuNoise.from_imu(sheet) for key, sheet in IMU_DATASHEETS.items()}
 
 #: The filter's default: the BMI088 gyro noise (five times the ICM-42688-P figure, covering the
 #: vibration of a small multirotor) and bias walk (the larger of the presets') and a sensitivity

@@ -1,0 +1,88 @@
+"""The full path: camera frames rendered along a flight and run through the compass."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from polnav.errors import PolnavError
+from polnav.sim._checks import number
+from polnav.sim.flight import Flight
+from polnav.sim.records import SimObservations, common_args, frame_times
+
+__all__ = ["rendered_observations"]
+
+
+def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *, sky: Any = None,
+                          noise: Any = None, seed: int = 0, max_frames: int | None = None,
+                          latency_s: float = 0.0, t0_s: float = 0.0, outlier_sigmas: float = 5.0,
+                          blind: bool = False,
+                          progress: Callable[[int, int], None] | None = None) -> SimObservations:
+    """Full-path ``sun`` observations: each exposure at ``t0_s + k / rate_hz`` (the first
+    ``max_frames``) rendered at the true attitude (:func:`polnav.camera.render.render_frames`,
+    ``sky`` default a clear :class:`~polnav.sky.rayleigh.RayleighSky`, ``noise`` default
+    ``NoiseSpec("sensor")``) and run through the compass (:func:`polnav.estimate.observe`) with
+    the ephemeris and the true roll/pitch (as the attitude filter would supply them), or with
+    ``blind`` its own horizon's (:func:`polnav.estimate.observe` with ``roll_rad=None``).
+
+    Each fix gives ``z = sun_body`` with ``cov = R_body_camera C_camera R_body_camera^T``
+    (the record's ``sun_cov_camera``, rank 2) and ``ref`` the ephemeris sun. Frames with no
+    fix, or whose sun/anti-sun choice stayed ambiguous, are skipped and counted
+    (``.skipped``, ``.reasons``). ``.outlier`` marks fixes off by more than ``outlier_sigmas``
+    of their own sigma (``sqrt(trace(cov) / 2)``). ``.horizon``: the horizon's roll/pitch
+    observations where it was found. ``progress(done, total)`` after each frame.
+    """
+    from polnav.camera.camera import Camera
+    from polnav.camera.render import NoiseSpec, Scene, render_frames
+    from polnav.estimate import (
+        Ephemeris,
+        observe,
+        roll_pitch_observation,
+        sun_observation,
+    )
+    from polnav.sky.rayleigh import RayleighSky
+
+    if not isinstance(camera, Camera):
+        raise PolnavError(f"camera must be a polnav Camera, got {type(camera).__name__}")
+    _, _, lat = common_args(1.0, 0.0, latency_s, seed)
+    k_out = number("outlier_sigmas", outlier_sigmas, 0.0, 1e6, lo_open=True)
+    t = frame_times(flight, rate_hz, t0_s)
+    if max_frames is not None:
+        if isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 1:
+            raise PolnavError(f"max_frames must be a positive integer or None, got {max_frames!r}")
+        t = t[:max_frames]
+    sky = RayleighSky() if sky is None else sky
+    noise = NoiseSpec("sensor") if noise is None else noise
+    s_ned, elev = flight.sun_ned_at(t)
+    R_all = flight.R_nb_at(t)
+    eul = flight.euler_at(t)
+    rng = np.random.default_rng(seed)
+    obs, truth, err, outl, horizon = [], [], [], [], []
+    reasons: dict[str, int] = {}
+    for i in range(len(t)):  # one render + compass per frame: the expensive part, not vectorizable
+        rendered = render_frames(camera, Scene(sky, s_ned[i], R_all[i]), noise, rng=rng)
+        rp = (None, None) if blind else (float(eul[i, 0]), float(eul[i, 1]))
+        rec = observe(camera, rendered.frames, ephemeris=Ephemeris(s_ned[i], float(elev[i])),
+                      roll_rad=rp[0], pitch_rad=rp[1])
+        if progress is not None:
+            progress(i + 1, len(t))
+        h = roll_pitch_observation(rec, float(t[i]), float(t[i]) + lat)
+        if h is not None:
+            horizon.append(h)
+        o = sun_observation(rec, camera, float(t[i]), s_ned[i], float(t[i]) + lat)
+        if o is None:
+            why = rec["reason"] or ("ambiguous sun/anti-sun" if rec["valid"] else "no fix")
+            reasons[why] = reasons.get(why, 0) + 1
+            continue
+        s_true = R_all[i].T @ s_ned[i]
+        e = float(np.arccos(np.clip(o.z @ s_true, -1.0, 1.0)))
+        sig = float(np.sqrt(max(np.trace(o.cov), 0.0) / 2.0))
+        obs.append(o)
+        truth.append(s_true)
+        err.append(e)
+        outl.append(e > k_out * sig)
+    return SimObservations(obs, outlier=np.array(outl, dtype=bool), truth=np.array(truth).reshape(-1, 3),
+                           error_rad=np.array(err), frames=len(t), skipped=len(t) - len(obs), reasons=reasons,
+                           horizon=horizon)
