@@ -1,4 +1,4 @@
-"""polnav.flightsim: flight truth kinematics, IMU model, fast-path and rendered observations."""
+"""polnav.sim: flight truth kinematics, IMU model, fast-path and rendered observations."""
 
 from dataclasses import replace
 
@@ -6,18 +6,19 @@ import numpy as np
 import pytest
 
 from polnav.errors import PolnavError
+from polnav.geometry import STANDARD_GRAVITY_M_S2 as GRAVITY_M_S2
+from polnav.geometry import euler_zyx_to_matrix
 from polnav.observations import Observation
-from polnav.flightsim import (
+from polnav.sim import (
     BMI088,
-    GRAVITY_M_S2,
     ICM42688P,
     heading_observations,
     rendered_observations,
     roll_pitch_observations,
     simulate_flight,
     sun_observations,
+    sun_observations_along,
 )
-from polnav.geometry import euler_zyx_to_matrix
 
 DEG = np.pi / 180.0
 
@@ -164,18 +165,18 @@ def test_gyro_and_accel_noise_match_datasheet_density():
         assert np.all(np.abs(s / sigma - 1.0) < 5.0 / np.sqrt(2 * (n - 1)))
         assert np.all(np.abs(resid.mean(axis=0)) < 5 * sigma / np.sqrt(n))
     assert ICM42688P.gyro_sigma(400.0) == pytest.approx(0.0028 * DEG * 20.0)
-    assert ICM42688P.accel_noise_density == pytest.approx(70e-6 * GRAVITY_M_S2)
-    assert BMI088.gyro_noise_density == pytest.approx(0.014 * DEG)
+    assert ICM42688P.accel_noise_density_m_s2_rthz == pytest.approx(70e-6 * GRAVITY_M_S2)
+    assert BMI088.gyro_noise_density_rad_s_rthz == pytest.approx(0.014 * DEG)
     # biases: turn-on within the datasheet range, random-walk steps of rw sqrt(dt)
-    assert np.all(np.abs(f.gyro_bias_true[0]) <= f.imu.gyro_turn_on_bias)
-    assert np.all(np.abs(f.acc_bias_true[0]) <= f.imu.accel_turn_on_bias)
+    assert np.all(np.abs(f.gyro_bias_true[0]) <= f.imu.gyro_turn_on_bias_rad_s)
+    assert np.all(np.abs(f.acc_bias_true[0]) <= f.imu.accel_turn_on_bias_m_s2)
     steps = np.diff(f.gyro_bias_true, axis=0)
-    rw = f.imu.gyro_bias_rw * np.sqrt(f.dt)
+    rw = f.imu.gyro_bias_walk_rad_s_rts * np.sqrt(f.dt)
     assert np.all(np.abs(steps.std(axis=0) / rw - 1.0) < 5.0 / np.sqrt(2 * (n - 2)))
     # sensitivity: scale factors and cross-axis terms within their datasheet ranges
     assert np.all(np.abs(np.diag(S)) <= f.imu.gyro_scale_error) and np.any(np.diag(S) != 0)
     off = S[~np.eye(3, dtype=bool)]
-    assert np.all(np.abs(off) <= f.imu.gyro_cross_axis) and np.any(off != 0)
+    assert np.all(np.abs(off) <= f.imu.gyro_cross_axis_error) and np.any(off != 0)
 
 
 def test_gyro_sensitivity_error_is_drawn_from_its_own_stream():
@@ -184,7 +185,7 @@ def test_gyro_sensitivity_error_is_drawn_from_its_own_stream():
     from dataclasses import replace
 
     f = simulate_flight(5.0, 200.0, seed=9)
-    g = simulate_flight(5.0, 200.0, seed=9, imu=replace(ICM42688P, gyro_scale_error=0.0, gyro_cross_axis=0.0))
+    g = simulate_flight(5.0, 200.0, seed=9, imu=replace(ICM42688P, gyro_scale_error=0.0, gyro_cross_axis_error=0.0))
     assert np.array_equal(g.gyro_sensitivity_true, np.zeros((3, 3)))
     np.testing.assert_array_equal(f.acc_meas, g.acc_meas)
     np.testing.assert_allclose(f.gyro_meas - g.gyro_meas, f.omega_body @ f.gyro_sensitivity_true.T, atol=1e-15)
@@ -316,7 +317,7 @@ def test_bad_observation_arguments(kwargs):
     with pytest.raises(PolnavError):
         sun_observations(f, **kwargs)
     with pytest.raises(PolnavError):
-        replace(ICM42688P, gyro_noise_density=-1.0)
+        replace(ICM42688P, gyro_noise_density_rad_s_rthz=-1.0)
     with pytest.raises(PolnavError):
         f.q_at([5.0])
 
@@ -346,3 +347,31 @@ def test_rendered_observations_agree_with_truth():
         assert np.allclose(o.cov @ o.z, 0.0, atol=1e-6 * np.trace(o.cov))  # rank 2, tangent to z
         sigma = np.sqrt(np.trace(o.cov) / 2)
         assert err < 5 * sigma + 0.02 * DEG, (np.rad2deg(err), np.rad2deg(sigma))
+
+
+def test_sun_observations_along_draws():
+    """Both draws: the isotropic tangent error of sigma per axis, the fov cut and the shapes."""
+    rng = np.random.default_rng(0)
+    s = rng.standard_normal((4000, 3))
+    s[:, 2] = -np.abs(s[:, 2]) - 1.0  # all above the horizon of an up-looking camera
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    t = np.arange(len(s)) * 0.1
+    ref = np.array([0.0, 0.6, -0.8])
+    for draw in ("angle", "tangent"):
+        obs = sun_observations_along(t, s, ref, 0.5, seed=[2, 3], draw=draw, latency_s=0.05)
+        assert len(obs) == len(s) and obs[0].kind == "sun" and obs[0].t_arrival == pytest.approx(0.05)
+        assert np.allclose(obs[5].ref, ref) and np.allclose(obs.truth, s)
+        rms = np.sqrt(np.mean(obs.error_rad**2)) / DEG
+        assert rms == pytest.approx(0.5 * np.sqrt(2.0), rel=0.05)
+        z = np.array([o.z for o in obs])
+        assert np.allclose(np.linalg.norm(z, axis=1), 1.0, atol=1e-12)
+        assert np.allclose(np.einsum("nij,nj->ni", np.array([o.cov for o in obs]), z), 0.0, atol=1e-15)
+    narrow = sun_observations_along(t, s, ref, 0.5, half_fov_deg=30.0)
+    assert 0 < len(narrow) < len(s) and np.all(-narrow.truth[:, 2] >= np.cos(30.0 * DEG))
+    for bad in ({"draw": "polar"}, {"seed": "x"}, {"sigma_deg": -1.0}, {"half_fov_deg": 200.0}):
+        with pytest.raises(PolnavError):
+            sun_observations_along(t, s, ref, **({"sigma_deg": 0.5} | bad))
+    with pytest.raises(PolnavError, match="sun_body"):
+        sun_observations_along(t[:3], s, ref)
+    with pytest.raises(PolnavError, match="sun_ned"):
+        sun_observations_along(t, s, [0.0, 0.0, 2.0])
