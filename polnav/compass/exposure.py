@@ -1,0 +1,146 @@
+"""One exposure through the whole compass: raw frames to Stokes, the sun axis, the polarization
+horizon, the sun/anti-sun choice and, given the ephemeris, the heading; and from that result the
+typed observations the filter takes (:mod:`polnav.observations`).
+
+Frames (docs/conventions.md): the sun fix is estimated in the camera frame and turned into the
+body frame once, ``s_body = R_body_camera s_camera``, ``C_body = R_body_camera C_camera
+R_body_camera^T``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from polnav.camera.camera import Camera
+from polnav.camera.inverse import stokes_image
+from polnav.compass.ambiguity import SunChoice, resolve_sun, up_in_camera
+from polnav.compass.heading import NIGHT_ELEVATION_DEG, HeadingFix, heading_from_sun
+from polnav.compass.horizon import HorizonFix, estimate_roll_pitch
+from polnav.compass.sun_vector import SunFix, estimate_sun_vector
+from polnav.observations import Observation, RollPitchObservation, SunObservation
+from polnav.sun import solar_position
+
+__all__ = ["CompassFix", "Ephemeris", "observe_exposure"]
+
+
+@dataclass(frozen=True)
+class Ephemeris:
+    """Where the sun is for the exposure: unit NED vector and elevation (radians)."""
+
+    sun_ned: NDArray[np.float64]
+    elevation_rad: float
+
+    @classmethod
+    def at(cls, time: object, lat_deg: float, lon_deg: float, alt_m: float = 0.0) -> Ephemeris:
+        """The solar position (:func:`polnav.sun.solar_position`) at one time and place."""
+        pos = solar_position(time, lat_deg, lon_deg, alt_m=alt_m)
+        return cls(np.asarray(pos.sun_ned, float).reshape(3), float(np.deg2rad(pos.elevation_deg)))
+
+    @property
+    def is_night(self) -> bool:
+        """The sun below :data:`~polnav.compass.heading.NIGHT_ELEVATION_DEG`."""
+        return bool(np.rad2deg(self.elevation_rad) < NIGHT_ELEVATION_DEG)
+
+
+@dataclass(frozen=True)
+class CompassFix:
+    """What the compass found in one exposure.
+
+    ``sun``: the estimator's fix (the unsigned axis in the camera frame); ``choice``: the signed
+    sun in the camera frame and whether sun and anti-sun are still ``ambiguous`` (None without a
+    sun fix); ``horizon``: roll/pitch from the polarization horizon; ``heading``: from the signed
+    sun and the ephemeris (None without both); ``reason``: why there is no sun fix or no heading
+    (None when both are there)."""
+
+    sun: SunFix | None
+    choice: SunChoice | None
+    horizon: HorizonFix | None
+    heading: HeadingFix | None
+    ephemeris: Ephemeris | None
+    R_body_camera: NDArray[np.float64]
+    reason: str | None
+
+    @property
+    def valid(self) -> bool:
+        """A sun fix was found (its sign may still be ambiguous)."""
+        return self.choice is not None
+
+    @property
+    def ambiguous(self) -> bool:
+        """Sun and anti-sun are not told apart (or there is no sun fix)."""
+        return self.choice is None or self.choice.ambiguous
+
+    @property
+    def sun_camera(self) -> NDArray[np.float64] | None:
+        """The signed sun direction in the camera frame (unit), or None."""
+        return None if self.choice is None else self.choice.sun_camera
+
+    @property
+    def sun_body(self) -> NDArray[np.float64] | None:
+        """The signed sun direction in the body frame (unit), or None."""
+        return None if self.choice is None else self.R_body_camera @ self.choice.sun_camera
+
+    @property
+    def cov_body(self) -> NDArray[np.float64] | None:
+        """The sun direction's covariance in the body frame (rank 2, rad^2), or None."""
+        if self.choice is None or self.sun is None:
+            return None
+        R = self.R_body_camera
+        return R @ self.sun.cov_camera @ R.T
+
+    def sun_observation(self, t: float, t_arrival: float | None = None) -> SunObservation | None:
+        """The sun fix as the filter's observation at exposure time ``t`` (s, IMU clock), or None
+        when there is no fix, its sign is ambiguous (an axis is not a direction) or the
+        ephemeris is unknown."""
+        if self.ambiguous or self.ephemeris is None:
+            return None
+        return SunObservation(t=t, t_arrival=t if t_arrival is None else t_arrival, sun_body=self.sun_body,
+                              cov_body=self.cov_body, sun_ned=self.ephemeris.sun_ned)
+
+    def roll_pitch_observation(self, t: float, t_arrival: float | None = None) -> RollPitchObservation | None:
+        """The polarization horizon's roll/pitch with its full 2x2 covariance, or None."""
+        h = self.horizon
+        if h is None or not h.valid:
+            return None
+        return RollPitchObservation(t=t, t_arrival=t if t_arrival is None else t_arrival,
+                                    roll_pitch_rad=np.array([h.roll_rad, h.pitch_rad]), cov_rad2=h.cov)
+
+    def observations(self, t: float, t_arrival: float | None = None) -> list[Observation]:
+        """Every observation this exposure gives (sun, roll/pitch), for the filter."""
+        obs = (self.sun_observation(t, t_arrival), self.roll_pitch_observation(t, t_arrival))
+        return [o for o in obs if o is not None]
+
+
+def observe_exposure(camera: Camera, frames: list[np.ndarray], *, ephemeris: Ephemeris | None = None,
+                     roll_rad: float | None = None, pitch_rad: float | None = None,
+                     prior_sun_camera: ArrayLike | None = None) -> CompassFix:
+    """The compass on one exposure's raw frames (a DoFP mosaic, or one image per polarizer angle).
+
+    ``roll_rad``, ``pitch_rad``: the body's, for the sun/anti-sun choice and the heading; None
+    takes the polarization horizon's when it is found (else level). ``prior_sun_camera``: a
+    predicted sun direction in the camera frame that decides the sign."""
+    R = np.asarray(camera.R_body_camera, dtype=np.float64)
+    if ephemeris is not None and ephemeris.is_night:
+        reason = (f"night: the sun is {np.rad2deg(ephemeris.elevation_rad):.1f} deg high "
+                  f"(below {NIGHT_ELEVATION_DEG:g})")
+        return CompassFix(None, None, None, None, ephemeris, R, reason)
+    # interpolated DoFP channels: a superpixel's four analyzers look along four rays (docs/compass.md)
+    img = stokes_image(camera, frames, method="interpolate")
+    horizon = estimate_roll_pitch(img, R)
+    if roll_rad is None or pitch_rad is None:
+        roll_rad, pitch_rad = (horizon.roll_rad, horizon.pitch_rad) if horizon.valid else (0.0, 0.0)
+    fix = estimate_sun_vector(img)
+    if not fix.valid:
+        return CompassFix(fix, None, horizon, None, ephemeris, R, fix.reason)
+    up = up_in_camera(roll_rad, pitch_rad, R)
+    choice = resolve_sun(fix.sun_camera, img, prior_camera=prior_sun_camera, up_camera=up,
+                         sun_elevation_rad=None if ephemeris is None else ephemeris.elevation_rad)
+    heading, reason = None, None
+    if ephemeris is not None and not choice.ambiguous:
+        heading = heading_from_sun(R @ choice.sun_camera, ephemeris.sun_ned, roll_rad, pitch_rad,
+                                   cov_body=R @ fix.cov_camera @ R.T)
+        reason = heading.reason
+    return CompassFix(fix, choice, horizon, heading, ephemeris, R, reason)
