@@ -7,11 +7,12 @@ The main job on an embedded default, no hardware needed:
    an ICM-42688-P IMU shaken by airframe vibration;
 2. camera frames at ``camera_rate_hz`` rendered by the default fisheye DoFP camera under a
    clear sky with sensor noise, written as raw PNG frames with their truth;
-3. the compass on every frame (:func:`polnav.estimate.observe`, time and place given, roll and
-   pitch from its own polarization horizon: it knows nothing of the truth): the sun vector in
-   body with its covariance, the horizon's roll/pitch, and the heading from them;
-4. the attitude filter (:func:`polnav.filter.run_filter`) on the IMU and those observations,
-   each arriving ``latency_s`` after its exposure, as from a companion computer.
+3. the compass on every frame (:func:`polnav.compass.exposure.observe_exposure`, time and place
+   given, roll and pitch from its own polarization horizon: it knows nothing of the truth): the
+   sun vector in body with its covariance, the horizon's roll/pitch, and the heading from them;
+4. the attitude filter on the IMU and those observations, each arriving ``latency_s`` after its
+   exposure as from a companion computer, all merged by time in a :class:`polnav.pipeline.Pipeline`
+   (the same path a log replay and the companion take).
 
 It prints the compass per frame and the filter's accuracy against the truth, and writes
 ``demo.json`` (index, per-frame estimates, filter summary) and ``filter.npz`` (the filter's
@@ -23,6 +24,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -32,9 +34,12 @@ from polnav.camera.inverse import stokes_image
 from polnav.camera.presets import default_fisheye_spec
 from polnav.camera.render import NoiseSpec
 from polnav.errors import PolnavError
-from polnav.estimate import Ephemeris, observe, roll_pitch_observation, sun_observation
+from polnav.compass.exposure import CompassFix, Ephemeris
+from polnav.estimate import fix_record
+from polnav.filter import AttitudeFilter
 from polnav.filter import quaternion as quat
-from polnav.filter import run_filter
+from polnav.geometry import wrap_angle_deg
+from polnav.pipeline import CompassStage, FrameEvent, Pipeline, gravity_block, imu_samples
 from polnav.flightsim import simulate_flight
 from polnav.io.camera_file import save_camera
 from polnav.scenario import Shot, render_shot, write_shot
@@ -52,10 +57,6 @@ DEMO_LATENCY_S = 0.05
 DEMO_SETTLE_S = 5.0
 
 
-def _wrap_deg(a: np.ndarray) -> np.ndarray:
-    return (np.asarray(a) + 180.0) % 360.0 - 180.0
-
-
 def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, camera_path: str | Path | None = None,
              seed: int = 0, kind: str = "ekf") -> dict[str, Any]:
     """Fly, render, estimate and fuse the demo flight (module docstring); ``n_frames`` frames at
@@ -71,29 +72,36 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
     flight = simulate_flight(max(duration, 2.0 / DEMO_IMU_RATE_HZ), DEMO_IMU_RATE_HZ, seed)
     times = np.arange(0.0, duration - 1e-9, 1.0 / DEMO_CAMERA_RATE_HZ)
     sun_ned, elev = flight.sun_ned_at(times)
+    ephemeris = {float(t): Ephemeris(sun_ned[k], float(elev[k])) for k, t in enumerate(times)}
     euler = np.rad2deg(flight.euler_at(times))
-    sky = RayleighSky()
-    rng = np.random.default_rng(seed)
-    index, observations = [], []
-    for k, t in enumerate(times):
-        shot = Shot(flight.start_time_s + t, flight.lat_deg, flight.lon_deg, flight.alt_m, *euler[k])
-        rendered, truth = render_shot(camera, shot, sky, NoiseSpec("sensor"), rng=rng)
-        name = f"frame_{k:03d}"
-        paths = write_shot(camera, rendered.frames, out / f"{name}.png", truth, out / f"{name}.json")
-        if k == 0:
-            from polnav.viz import write_aop_dop_preview
+    shots: list[tuple[Shot, dict[str, Any], list[Path]]] = []
+    index: list[dict[str, Any]] = []
 
-            write_aop_dop_preview(stokes_image(camera, rendered.frames), out / "preview.png")
-        rec = observe(camera, rendered.frames, ephemeris=Ephemeris(sun_ned[k], float(elev[k])),
-                      roll_rad=None, pitch_rad=None)  # the horizon's
-        for o in (sun_observation(rec, camera, t, sun_ned[k], t + DEMO_LATENCY_S),
-                  roll_pitch_observation(rec, t, t + DEMO_LATENCY_S)):
-            if o is not None:
-                observations.append(o)
+    def camera_frames() -> Iterator[FrameEvent]:
+        """The camera: each exposure rendered along the flight, written with its truth."""
+        sky = RayleighSky()
+        rng = np.random.default_rng(seed)
+        for k, t in enumerate(times):
+            shot = Shot(flight.start_time_s + t, flight.lat_deg, flight.lon_deg, flight.alt_m, *euler[k])
+            rendered, truth = render_shot(camera, shot, sky, NoiseSpec("sensor"), rng=rng)
+            name = f"frame_{k:03d}"
+            paths = write_shot(camera, rendered.frames, out / f"{name}.png", truth, out / f"{name}.json")
+            if k == 0:
+                from polnav.viz import write_aop_dop_preview
+
+                write_aop_dop_preview(stokes_image(camera, rendered.frames), out / "preview.png")
+            shots.append((shot, truth, paths))
+            yield FrameEvent(float(t), rendered.frames, float(t) + DEMO_LATENCY_S)
+
+    def report(ev: FrameEvent, fix: CompassFix) -> None:
+        """One line per exposure as the compass gives it, scored against the frame's truth."""
+        k = len(index)
+        shot, truth, paths = shots[k]
+        rec = fix_record(fix)
         sun_err = (float(np.rad2deg(np.arccos(np.clip(np.dot(rec["sun_body"], truth["sun_body"]), -1.0, 1.0))))
                    if rec["sun_body"] is not None else None)
-        head_err = (float(_wrap_deg(rec["heading_deg"] - shot.yaw_deg)) if rec["heading_deg"] is not None else None)
-        index.append({"t_s": float(t), "frames": [p.name for p in paths], "truth": f"{name}.json",
+        head_err = (float(wrap_angle_deg(rec["heading_deg"] - shot.yaw_deg)) if rec["heading_deg"] is not None else None)
+        index.append({"t_s": ev.t, "frames": [p.name for p in paths], "truth": f"frame_{k:03d}.json",
                       "estimate": rec, "sun_body_error_deg": sun_err, "heading_error_deg": head_err})
         sig = np.rad2deg(np.sqrt(np.trace(np.asarray(rec["sun_cov_camera"])) / 2)) if sun_err is not None else 0.0
         compass = (f"sun vector error {sun_err:.3f} deg (sigma {sig:.3f}), heading error {head_err:+.3f} deg"
@@ -101,12 +109,15 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
         print(f"[{k + 1}/{len(times)}] {paths[0]}  roll {shot.roll_deg:5.1f}  pitch {shot.pitch_deg:5.1f}  "
               f"yaw {shot.yaw_deg:6.1f} deg  {compass}", file=sys.stderr)
 
-    # the filter configured for the flight's IMU (its noise preset), as a user would
-    hist = run_filter(flight.t, flight.gyro_meas, flight.acc_meas, observations, kind=kind,
-                      imu=flight.imu.filter_preset or None)
+    # the filter configured for the flight's IMU (its noise preset), as a user would; the compass
+    # blind to the truth (its own horizon's roll and pitch)
+    filt = AttitudeFilter(kind, imu=flight.imu.filter_preset or None, history_every=1)
+    stage = CompassStage(camera, ephemeris.get, on_fix=report)
+    pipe = Pipeline(filt, compass=stage, gravity_every=gravity_block(flight.t, 50.0))
+    hist = pipe.run(imu_samples(flight.t, flight.gyro_meas, flight.acc_meas), camera_frames())
     q_true = flight.q_at(hist.t)
     e_true = np.rad2deg(np.column_stack(quat.to_euler_zyx(q_true)))
-    err = _wrap_deg(hist.euler_deg - e_true)
+    err = wrap_angle_deg(hist.euler_deg - e_true)
     settle = min(DEMO_SETTLE_S, duration / 2)
     m = hist.t >= settle
     rmse = np.sqrt(np.mean(err[m] ** 2, axis=0)) if m.any() else np.full(3, np.nan)
