@@ -1,8 +1,5 @@
-"""Scenes at a time, place and attitude, rendered to files with their truth.
-
-This is the glue between the command line and the physics: it computes the sun, builds the sky,
-renders through the camera and writes frames (PNG/TIFF) and truth (JSON).
-"""
+"""Single scenes at a time, place and attitude, rendered to files with their truth: the sun from
+the ephemeris, the sky, the frames through the camera (PNG/TIFF) and the truth (JSON)."""
 
 from __future__ import annotations
 
@@ -24,6 +21,8 @@ from polnav.sky.model import SkyModel
 from polnav.sky.rayleigh import RayleighSky
 from polnav.sun import solar_position
 from polnav.timeconv import to_iso_utc
+
+__all__ = ["SKY_KINDS", "Shot", "make_sky", "render_shot", "shot_truth", "write_shot"]
 
 SKY_KINDS = ("rayleigh", "berry")
 
@@ -55,6 +54,7 @@ class Shot:
 
     @property
     def R_nb(self) -> np.ndarray:
+        """Body-to-NED rotation of the shot's attitude."""
         return euler_zyx_to_matrix(*np.deg2rad([self.roll_deg, self.pitch_deg, self.yaw_deg]))
 
 
