@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from polnav.errors import PolnavError
-from polnav.geometry import STANDARD_GRAVITY_M_S2 as GRAVITY_M_S2
+from polnav.geometry import STANDARD_GRAVITY_M_S2
 from polnav.geometry import euler_zyx_to_matrix
 from polnav.observations import Observation
 from polnav.sim import (
@@ -111,17 +111,17 @@ def test_velocity_position_and_acceleration_consistent(flight):
     dp = np.diff(flight.pos_ned, axis=0) / flight.dt
     assert np.abs(dp - 0.5 * (flight.vel_ned[1:] + flight.vel_ned[:-1])).max() < 1e-9
     # f_body = R^T (a - g)
-    f = np.einsum("nji,nj->ni", flight.R_nb, flight.acc_ned - np.array([0.0, 0.0, GRAVITY_M_S2]))
+    f = np.einsum("nji,nj->ni", flight.R_nb, flight.acc_ned - np.array([0.0, 0.0, STANDARD_GRAVITY_M_S2]))
     assert np.abs(f - flight.f_body).max() < 1e-9
 
 
 def test_straight_level_specific_force_is_minus_g():
     f = simulate_flight(10.0, 400.0, seed=2, level_start_s=5.0, vibration_m_s2=0.0)
     level = f.t < 5.0 - 1e-9
-    assert np.abs(f.f_body[level] - [0.0, 0.0, -GRAVITY_M_S2]).max() < 1e-12
+    assert np.abs(f.f_body[level] - [0.0, 0.0, -STANDARD_GRAVITY_M_S2]).max() < 1e-12
     assert np.abs(f.omega_body[level]).max() < 1e-12
     # measured: mean of (acc - bias) over the level leg is -g down, within the noise of the mean
-    resid = (f.acc_meas - f.acc_bias_true)[level].mean(axis=0) - [0.0, 0.0, -GRAVITY_M_S2]
+    resid = (f.acc_meas - f.acc_bias_true)[level].mean(axis=0) - [0.0, 0.0, -STANDARD_GRAVITY_M_S2]
     tol = 5.0 * f.imu.accel_sigma(f.imu_rate_hz) / np.sqrt(level.sum())
     assert np.all(np.abs(resid) < tol)
 
@@ -133,10 +133,10 @@ def test_coordinated_turn_has_no_lateral_specific_force(flight):
     steady[1:] &= steady[:-1]  # omega_body[k] spans (t[k-1], t[k]]: both ends steady
     steady[0] = False
     assert steady.sum() > 100
-    assert np.allclose(flight.f_body[steady, 2], -GRAVITY_M_S2 / np.cos(45.0 * DEG), rtol=1e-9)
+    assert np.allclose(flight.f_body[steady, 2], -STANDARD_GRAVITY_M_S2 / np.cos(45.0 * DEG), rtol=1e-9)
     # ...and the body rate is the coordinated-turn rate g tan(bank) / V about the vertical
     phi = flight.roll[steady]
-    w = (GRAVITY_M_S2 * np.tan(phi) / flight.speed_m_s)[:, None] * np.column_stack([0 * phi, np.sin(phi), np.cos(phi)])
+    w = (STANDARD_GRAVITY_M_S2 * np.tan(phi) / flight.speed_m_s)[:, None] * np.column_stack([0 * phi, np.sin(phi), np.cos(phi)])
     assert np.abs(flight.omega_body[steady] - w).max() < 1e-9
     # measured lateral: zero-mean apart from bias, vibration and noise
     turn = np.abs(flight.roll) > 20 * DEG
@@ -165,7 +165,7 @@ def test_gyro_and_accel_noise_match_datasheet_density():
         assert np.all(np.abs(s / sigma - 1.0) < 5.0 / np.sqrt(2 * (n - 1)))
         assert np.all(np.abs(resid.mean(axis=0)) < 5 * sigma / np.sqrt(n))
     assert ICM42688P.gyro_sigma(400.0) == pytest.approx(0.0028 * DEG * 20.0)
-    assert ICM42688P.accel_noise_density_m_s2_rthz == pytest.approx(70e-6 * GRAVITY_M_S2)
+    assert ICM42688P.accel_noise_density_m_s2_rthz == pytest.approx(70e-6 * STANDARD_GRAVITY_M_S2)
     assert BMI088.gyro_noise_density_rad_s_rthz == pytest.approx(0.014 * DEG)
     # biases: turn-on within the datasheet range, random-walk steps of rw sqrt(dt)
     assert np.all(np.abs(f.gyro_bias_true[0]) <= f.imu.gyro_turn_on_bias_rad_s)
