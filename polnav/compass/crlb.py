@@ -38,13 +38,8 @@ pattern and the luminance (which also depend on the sun) carry further informati
 here; and it is first order (the AoP's Gaussian approximation, good once
 ``sigma_i`` is small, which the ``max_aop_sigma_deg`` rule enforces).
 
-It bounds the **variance of unbiased** estimators. Measured: on the 612 x 512 12-bit fisheye
-(uniform luminance) the estimator's mean squared error is 1.07 to 1.17 times the bound's trace
-and its reported covariance equals the bound within 1 %; on the default 1024 x 1024
-catadioptric stack (330 000 samples, bound 0.0024 deg RMS) its reported covariance still equals
-the bound but its error is about 9 times it, almost all of it a noise-induced bias of the same
-direction on every frame that grows as the exposure falls (about 0.006 deg at auto exposure):
-a bias that does not average down over samples, so it dominates when there are many.
+It bounds the **variance of unbiased** estimators; a bias that does not average down over
+samples (docs/compass.md) is outside it.
 """
 
 from __future__ import annotations

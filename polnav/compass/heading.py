@@ -1,6 +1,6 @@
 """Heading from a measured sun vector, the ephemeris and roll/pitch (closed form).
 
-With ``R_nb = Rz(yaw) Ry(pitch) Rx(roll)`` (CONVENTIONS), the sun seen in the body, levelled by
+With ``R_nb = Rz(yaw) Ry(pitch) Rx(roll)`` (docs/conventions.md), the sun seen in the body, levelled by
 roll and pitch, ``v = Ry(pitch) Rx(roll) s_body``, differs from the ephemeris sun ``s_ned`` only
 by the turn about the vertical: ``yaw = azimuth(s_ned) - azimuth(v)`` with
 ``azimuth(x) = atan2(x_E, x_N)``. To first order its variance is ``J C J^T`` with

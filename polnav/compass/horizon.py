@@ -37,7 +37,7 @@ is outside the field of view), too few of them are inliers, or the fit is degene
 points span too little of the horizon).
 
 Frames: ``up_camera`` in the OpenCV camera frame of ``img.rays``; roll and pitch of the body
-(FRD) relative to NED, aerospace ZYX (CONVENTIONS.md); yaw is not observable from the horizon.
+(FRD) relative to NED, aerospace ZYX (docs/conventions.md); yaw is not observable from the horizon.
 """
 
 from __future__ import annotations

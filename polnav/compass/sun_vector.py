@@ -3,7 +3,7 @@
 in the **camera frame** (OpenCV: x right, y down, z along the optical axis), with a covariance,
 a quality record, and "no fix" instead of a confident wrong answer.
 
-Method (issue 4):
+Method:
 
 1. Usable samples: valid (inside the field of view, not saturated, not dark), finite, DoP at
    least ``min_dop`` and a first-order AoP sigma ``sigma_i``
@@ -32,13 +32,10 @@ Method (issue 4):
    covariance; ``quality.residual_rms`` (about 1 when the noise model holds) says how far to
    trust it. It does not contain spatially coherent errors, which do not average down over
    pixels: the DoFP superpixel's four analyzers see four rays, so an intensity gradient leaks
-   into the AoP (at 612 x 512 under a CIE clear sky about 0.1 deg against a 0.01 deg sigma),
-   nor clouds that pass as inliers. Bilinear demosaicing removes most of that bias; its
-   neighbouring samples share raw pixels, so the estimator keeps only independent ones
-   (:meth:`~polnav.camera.inverse.StokesImage.independent_samples`, every third row and
-   column). Measured on 20 random 612 x 512 12-bit CIE-sky frames: superpixels median error
-   0.074 deg, mean Mahalanobis^2 72.6; interpolated independent samples 0.014 deg and 2.54
-   (2 expected): use ``method="interpolate"`` for DoFP frames.
+   into the AoP, nor clouds that pass as inliers. Bilinear demosaicing removes most of that
+   bias; its neighbouring samples share raw pixels, so the estimator keeps only independent
+   ones (:meth:`~polnav.camera.inverse.StokesImage.independent_samples`, every third row and
+   column). Use ``method="interpolate"`` for DoFP frames (docs/compass.md has the figures).
 
 The eigenvector is sign-free: sun and anti-sun give the same E-vectors. Without a prior the
 returned vector is the one with a positive dot product with the mean view direction of the
