@@ -1,7 +1,9 @@
-"""``polnav bench``: throughput and latency on this machine, printed for the README.
+"""``polnav bench``: what a user measures on their own computer. Throughput and latency of the
+solar position, rendering, the Stokes image, the compass on a few frames and the attitude
+filter's step.
 
 Each figure is the best of ``repeat`` timed runs (after one warm-up), wall clock, with numpy's
-own threading as installed.
+own threading as installed. The long accuracy benchmarks are in ``sims/`` (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -9,12 +11,24 @@ from __future__ import annotations
 import os
 import platform
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-BENCH_NAMES = ("sun", "render", "stokes", "calibration", "compass", "filter")
+from polnav.errors import PolnavError
+
+if TYPE_CHECKING:
+    from polnav.filter import AttitudeFilter
+
+__all__ = ["BENCH_NAMES", "BENCHES", "bench_compass", "bench_filter", "bench_filter_speed", "bench_render",
+           "bench_stokes", "bench_sun", "best_time", "compass_cases", "one_core", "report", "run_benchmarks"]
+
+BENCH_NAMES = ("sun", "render", "stokes", "compass", "filter")
+
+Rows = Iterator[tuple[str, str]]
 
 
 def best_time(fn: Callable[[], object], repeat: int) -> float:
@@ -44,25 +58,25 @@ def one_core() -> Iterator[None]:
         os.sched_setaffinity(0, cpus)
 
 
-def bench_sun(repeat: int) -> list[tuple[str, str]]:
+def bench_sun(repeat: int, n: int = 1_000_000) -> Rows:
+    """Solar positions per second for ``n`` random times and places and for ``n`` samples of a
+    2-hour flight, and the latency of one position."""
     from polnav.sun import solar_position
 
     rng = np.random.default_rng(0)
-    n = 1_000_000
     t0 = -631152000.0  # 1950-01-01
     times = rng.uniform(t0, 4102444800.0, n)  # .. 2100-01-01
     lat, lon = rng.uniform(-90, 90, n), rng.uniform(-180, 180, n)
     flight = 1.7e9 + np.linspace(0.0, 7200.0, n)  # a 2-hour log, one place per sample
     lat_f = 46.8 + np.linspace(0, 0.2, n)
     lon_f = 4.42 + np.linspace(0, 0.2, n)
-    rows = []
-    for label, args in (("1e6 random times 1950-2100, random places", (times, lat, lon)),
-                        ("1e6 samples of a 2-hour flight", (flight, lat_f, lon_f))):
+    size = f"{n:.0e}".replace("e+0", "e").replace("e+", "e")  # 1e6
+    for label, args in ((f"{size} random times 1950-2100, random places", (times, lat, lon)),
+                        (f"{size} samples of a 2-hour flight", (flight, lat_f, lon_f))):
         s = best_time(lambda args=args: solar_position(*args), repeat)
-        rows.append((f"sun: {label}", f"{n / s / 1e6:.2f} M positions/s ({s * 1e3:.0f} ms)"))
+        yield f"sun: {label}", f"{n / s / 1e6:.2f} M positions/s ({s * 1e3:.0f} ms)"
     s = best_time(lambda: solar_position(1.7e9, 46.8, 4.42), repeat * 20)
-    rows.append(("sun: one position (latency)", f"{s * 1e6:.0f} us"))
-    return rows
+    yield "sun: one position (latency)", f"{s * 1e6:.0f} us"
 
 
 def _full_frame_setup():
@@ -82,53 +96,30 @@ def _full_frame_setup():
     return camera, scene, setup
 
 
-def bench_render(repeat: int) -> list[tuple[str, str]]:
+def bench_render(repeat: int) -> Rows:
+    """The camera's ray maps (once per camera) and a 2448x2048 DoFP frame rendered."""
     from polnav.camera.render import NoiseSpec, render_frames
 
     camera, scene, setup = _full_frame_setup()
-    rows = [("camera ray maps 2448x2048 fisheye (once per camera)", f"{setup * 1e3:.0f} ms")]
+    yield "camera ray maps 2448x2048 fisheye (once per camera)", f"{setup * 1e3:.0f} ms"
     for kind in ("none", "sensor"):
         s = best_time(lambda kind=kind: render_frames(camera, scene, NoiseSpec(kind), rng=0), repeat)
-        rows.append((f"render 2448x2048 DoFP frame, noise {kind}", f"{s * 1e3:.0f} ms"))
-    return rows
+        yield f"render 2448x2048 DoFP frame, noise {kind}", f"{s * 1e3:.0f} ms"
 
 
-def bench_stokes(repeat: int) -> list[tuple[str, str]]:
+def bench_stokes(repeat: int) -> Rows:
+    """The Stokes image of a 2448x2048 DoFP frame, by superpixels and by interpolation."""
     from polnav.camera.inverse import stokes_image
     from polnav.camera.render import NoiseSpec, render_frames
 
     camera, scene, _ = _full_frame_setup()
     frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=0).frames
-    rows = []
     for method in ("superpixel", "interpolate"):
         s = best_time(lambda method=method: stokes_image(camera, frames, method), repeat)
-        rows.append((f"Stokes image from 2448x2048 DoFP, {method}", f"{s * 1e3:.0f} ms"))
-    return rows
+        yield f"Stokes image from 2448x2048 DoFP, {method}", f"{s * 1e3:.0f} ms"
 
 
-def bench_calibration(repeat: int) -> list[tuple[str, str]]:
-    from polnav.camera.camera import Camera
-    from polnav.camera.inverse import stokes_image
-    from polnav.camera.presets import default_catadioptric_spec
-    from polnav.camera.render import NoiseSpec, Scene, render_frames
-    from polnav.geometry import direction_ned
-    from polnav.sky.rayleigh import RayleighSky
-
-    t0 = time.perf_counter()
-    camera = Camera(default_catadioptric_spec(2048, 2048))
-    camera.sample_transfer_inverse(superpixel=False)  # builds and caches the calibration maps
-    setup = time.perf_counter() - t0
-    scene = Scene(RayleighSky(), direction_ned(np.deg2rad(40), np.deg2rad(120)), np.eye(3))
-    frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=0).frames
-    reflected = stokes_image(camera, frames, calibrate=False).stokes
-    cal = best_time(lambda: camera.calibrate_stokes(reflected, False), repeat)
-    full = best_time(lambda: stokes_image(camera, frames), repeat)
-    return [("catadioptric 2048x2048: ray and calibration maps (once per camera)", f"{setup * 1e3:.0f} ms"),
-            ("catadioptric 2048x2048: calibration, reflected -> incident Stokes", f"{cal * 1e3:.0f} ms"),
-            ("catadioptric 2048x2048: calibrated Stokes image from the 3 frames", f"{full * 1e3:.0f} ms")]
-
-
-def _compass_cases(n: int, seed: int):
+def compass_cases(n: int, seed: int) -> list[tuple[float, float, float, float, float, float]]:
     """Random times 2010-2030, places within 60 deg of the equator, sun 5-75 deg high,
     roll/pitch within 30 deg, any yaw: ``(posix_time, lat, lon, roll, pitch, yaw)`` (radians)."""
     from polnav.sun import solar_position
@@ -143,112 +134,166 @@ def _compass_cases(n: int, seed: int):
     return cases
 
 
-def _grid_index(shape: tuple[int, int], step: int) -> np.ndarray:
-    """Flat indices of every ``step``-th row and column of a 2-D sample grid."""
-    return np.ravel_multi_index(np.ix_(np.arange(0, shape[0], step), np.arange(0, shape[1], step)), shape).ravel()
-
-
-def bench_compass(repeat: int, n_cases: int = 30) -> list[tuple[str, str]]:
-    """The compass Monte Carlo of issue 4: fisheye DoFP 1224x1024, 8 bit, sensor noise."""
+def bench_compass(repeat: int, n_frames: int = 5) -> Rows:
+    """The compass on ``n_frames`` frames of :func:`compass_cases` (fisheye DoFP 1224x1024,
+    8 bit, sensor noise, clear Rayleigh sky, the true roll/pitch given): the latency of one
+    exposure through the whole compass (Stokes, horizon, sun vector, heading) and the heading
+    error; then the compass core (Stokes image to sun vector and covariance) at 612x512 and
+    2448x2048."""
     from polnav.camera.camera import Camera
     from polnav.camera.inverse import stokes_image
     from polnav.camera.presets import default_fisheye_spec
     from polnav.camera.render import NoiseSpec, Scene, render_frames
-    from polnav.compass.crlb import heading_crlb
+    from polnav.compass.exposure import Ephemeris, observe_exposure
     from polnav.compass.sun_vector import estimate_sun_vector
-    from polnav.compass.thesis import attitude_from_pattern, yaw_from_azimuth
-    from polnav.estimate import Ephemeris, observe
-    from polnav.geometry import euler_zyx_to_matrix, zenith_azimuth_ned
-    from polnav.sky.berry import BerrySky
-    from polnav.sky.clouds import CloudySky
+    from polnav.geometry import euler_zyx_to_matrix, wrap_angle_deg
     from polnav.sky.rayleigh import RayleighSky
 
     camera = Camera(default_fisheye_spec(1224, 1024))
-    rows = []
-    for label, make_sky, with_crlb in (("clear Rayleigh", lambda k: RayleighSky(), True),
-                                       ("Berry + 30 % cloud", lambda k: CloudySky(BerrySky(), 0.3, seed=k), False)):
-        errs, flips, nofix, ratios = [], 0, 0, []
-        # the thesis' algorithms on the same frames (polnav.compass.thesis): 5.9 yaw from the
-        # meridian azimuth (every 2nd row and column), rays levelled by the known roll/pitch;
-        # 5.13 roll/pitch/yaw from the DoP > 0.4 pattern (every 8th row and column), bounds roll,
-        # pitch +-35 deg and yaw +-20 deg about 5.9's (our choice), the turn about the sun axis
-        # (unobservable from the pattern) tie-broken to the centre of the bounds
-        thesis = {"5.9": ([], [0, 0]), "5.13": ([], [0, 0])}
-        t_thesis = {"5.9": 0.0, "5.13": 0.0}
-        for k, (t, lat, lon, r, p, y) in enumerate(_compass_cases(n_cases, 7)):
-            eph = Ephemeris.at(t, lat, lon)
-            scene = Scene(make_sky(k), eph.sun_ned, euler_zyx_to_matrix(r, p, y))
-            frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=k).frames
-            rec = observe(camera, frames, ephemeris=eph, roll_rad=r, pitch_rad=p)
-            img = stokes_image(camera, frames, method="interpolate")
-            zs, az = (float(v) for v in zenith_azimuth_ned(eph.sun_ned))
-            t0 = time.perf_counter()
-            y9 = yaw_from_azimuth(img.take(_grid_index(img.valid.shape, 2)), camera.R_body_camera, az, r, p)
-            t_thesis["5.9"] += time.perf_counter() - t0
-            fixes = {"5.9": y9.yaw_deg if y9.valid else None, "5.13": None}
-            if y9.valid:
-                t0 = time.perf_counter()
-                a13 = attitude_from_pattern(img.take(_grid_index(img.valid.shape, 8)), camera.R_body_camera, zs, az,
-                                            [[-35, 35], [-35, 35], [y9.yaw_deg - 20, y9.yaw_deg + 20]],
-                                            grid_step_deg=(10.0, 10.0, 20.0), n_starts=1)
-                t_thesis["5.13"] += time.perf_counter() - t0
-                fixes["5.13"] = float(a13.euler_deg[2]) if a13.valid else None
-            for name, est in fixes.items():
-                e_list, counts = thesis[name]
-                if est is None:
-                    counts[1] += 1
-                    continue
-                e = (est - np.rad2deg(y) + 180.0) % 360.0 - 180.0
-                counts[0] += abs(e) > 90.0
-                e_list.append(abs(e))
-            if rec["heading_deg"] is None:
-                nofix += 1
-                continue
-            e = (rec["heading_deg"] - np.rad2deg(y) + 180.0) % 360.0 - 180.0
-            flips += abs(e) > 90.0
-            errs.append(abs(e))
-            if with_crlb:
-                ratios.append(e**2 / np.rad2deg(heading_crlb(camera, scene, r, p)) ** 2)
-        a = np.array(errs)
-        rows.append((f"compass {label}: heading error median / p95 ({len(a)} of {n_cases} fixes)",
-                     f"{np.median(a):.3f} / {np.percentile(a, 95):.3f} deg"))
-        rows.append((f"compass {label}: 180-deg errors, no heading", f"{flips}, {nofix}"))
-        if ratios:
-            rows.append((f"compass {label}: heading RMSE / CRLB", f"{np.sqrt(np.mean(ratios)):.2f}"))
-        for name, what in (("5.9", "yaw from azimuth, levelled"), ("5.13", "roll/pitch/yaw from pattern")):
-            e_list, (n_flip, n_none) = thesis[name]
-            b = np.array(e_list)
-            fig = f"{np.median(b):.3f} / {np.percentile(b, 95):.3f} deg" if len(b) else "no fixes"
-            rows.append((f"thesis {name} {label}: {what}, heading error median / p95 ({len(b)} of {n_cases})",
-                         f"{fig}; 180-deg {n_flip}, none {n_none}; {t_thesis[name] / n_cases * 1e3:.0f} ms/frame"))
+    errs, wall = [], []
+    for k, (t, lat, lon, r, p, y) in enumerate(compass_cases(n_frames, 7)):
+        eph = Ephemeris.at(t, lat, lon)
+        scene = Scene(RayleighSky(), eph.sun_ned, euler_zyx_to_matrix(r, p, y))
+        frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=k).frames
+        t0 = time.perf_counter()
+        fix = observe_exposure(camera, frames, ephemeris=eph, roll_rad=r, pitch_rad=p)
+        wall.append(time.perf_counter() - t0)
+        if fix.heading is not None and fix.heading.valid:
+            errs.append(abs(float(wrap_angle_deg(np.rad2deg(fix.heading.heading_rad - y)))))
+    head = f"compass 1224x1024, clear sky, {n_frames} frames"
+    yield f"{head}: one exposure -> heading (median)", f"{np.median(wall) * 1e3:.0f} ms"
+    fig = f"{np.median(errs):.3f} / {np.max(errs):.3f} deg" if errs else "no fixes"
+    yield f"{head}: heading error median / max ({len(errs)} fixes)", fig
     for w, h in ((612, 512), (2448, 2048)):
         cam = Camera(default_fisheye_spec(w, h))
-        t, lat, lon, r, p, y = _compass_cases(1, 3)[0]
+        t, lat, lon, r, p, y = compass_cases(1, 3)[0]
         scene = Scene(RayleighSky(), Ephemeris.at(t, lat, lon).sun_ned, euler_zyx_to_matrix(r, p, y))
         img = stokes_image(cam, render_frames(cam, scene, NoiseSpec("sensor"), rng=0).frames, "interpolate")
         s = best_time(lambda img=img: estimate_sun_vector(img), repeat)
-        rows.append((f"compass core {w}x{h}: Stokes image -> sun vector + covariance", f"{s * 1e3:.0f} ms"))
-    return rows
+        yield f"compass core {w}x{h}: Stokes image -> sun vector + covariance", f"{s * 1e3:.0f} ms"
 
 
-def bench_filter(repeat: int) -> list[tuple[str, str]]:
-    """The attitude filter's evaluation of issue 5 (:func:`polnav.evaluation.bench_filter`)."""
-    from polnav.evaluation import bench_filter as run
+# -- the attitude filter's speed ---------------------------------------------------------------
+def bench_filter_speed(kinds: Sequence[str] = ("ekf", "ukf"), n: int = 2000, repeat: int = 3,
+                       imu_rate_hz: float = 400.0, camera_rate_hz: float = 30.0, gravity_rate_hz: float = 50.0,
+                       filter_kwargs: dict | None = None) -> list[dict[str, Any]]:
+    """Microseconds per ``predict``, ``update_gravity`` and ``update_sun`` for each filter kind
+    (best of ``repeat`` runs of ``n`` calls, one warm-up), per *step* (a predict followed by a
+    sun update, alternating as in operation: slower than the sum of the two timed alone, whose
+    code then stays in the CPU's caches), and the CPU share of one core for an ``imu_rate_hz``
+    IMU (a predict per sample), gravity updates at ``gravity_rate_hz`` (what ``run_filter``
+    does by default) and a ``camera_rate_hz`` camera (a sun update per frame). The gravity
+    average of the default ``gravity_mode="inertial"`` is running. Timed on one core
+    (:func:`one_core`)."""
+    from polnav.filter import AttitudeFilter
+    from polnav.geometry import direction_ned
 
-    return run(repeat)
-
-
-BENCHES = {"sun": bench_sun, "render": bench_render, "stokes": bench_stokes, "calibration": bench_calibration,
-           "compass": bench_compass, "filter": bench_filter}
-
-
-def run_benchmarks(names: list[str], repeat: int = 5) -> list[tuple[str, str]]:
-    """Run the named benchmarks, print a table, return its rows."""
-    print(f"polnav bench on {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"numpy {np.__version__}; best of {repeat}")
+    sun_ned = direction_ned(np.deg2rad(50.0), np.deg2rad(120.0))  # elevation 40 deg
     rows = []
-    for name in names:
-        for label, value in BENCHES[name](repeat):
-            print(f"  {label:<58} {value}", flush=True)
-            rows.append((label, value))
+    for kind in kinds:
+        f = AttitudeFilter(kind=kind, **(filter_kwargs or {}))
+        f.initialize(q_nb=np.array([1.0, 0.0, 0.0, 0.0]), t=0.0)
+        with one_core():
+            per = _time_filter_calls(f, sun_ned, n, repeat, 1.0 / imu_rate_hz)
+        share = (imu_rate_hz * per["predict"] + gravity_rate_hz * per["update_gravity"]
+                 + camera_rate_hz * per["update_sun"]) * 1e-6
+        rows.append({"kind": kind, "predict_us": per["predict"], "update_gravity_us": per["update_gravity"],
+                     "update_sun_us": per["update_sun"], "step_us": per["step"], "cpu_share": share,
+                     "imu_rate_hz": imu_rate_hz, "gravity_rate_hz": gravity_rate_hz, "camera_rate_hz": camera_rate_hz})
     return rows
+
+
+def _time_filter_calls(f: AttitudeFilter, sun_ned: NDArray, n: int, repeat: int, dt: float) -> dict[str, float]:
+    """Best-of-``repeat`` microseconds per call of ``f.predict``, ``f.update_gravity`` and
+    ``f.update_sun`` (``n`` calls each, after one warm-up batch), and per ``step`` (``predict``
+    then ``update_sun``). The sun measurements are the body sun vector of the estimate (a
+    consistent measurement) with its tangent-plane covariance: for ``update_sun`` computing
+    them is timed on its own and subtracted; for ``step`` they are computed before the timed
+    loop, along the attitudes the constant rate will take the estimate through."""
+    from polnav.filter.quaternion import from_rotvec, multiply, rotate_inverse
+
+    gyro = np.array([0.01, -0.02, 0.03])
+    acc = np.array([0.0, 0.0, -9.81])
+    var = np.deg2rad(0.2) ** 2
+    clock = [0.0]
+    f.update_gravity(acc, clock[0])  # start the gravity average
+
+    def sun_measurement(q: NDArray) -> tuple[NDArray, NDArray]:
+        z = rotate_inverse(q, sun_ned)
+        return z, var * (np.eye(3) - np.outer(z, z))
+
+    def predicts() -> None:
+        for _ in range(n):
+            clock[0] += dt
+            f.predict(gyro, clock[0])
+
+    def gravities() -> None:
+        for _ in range(n):
+            f.update_gravity(acc, clock[0])
+
+    def suns() -> None:
+        for _ in range(n):
+            z, cov = sun_measurement(f.q_nb)
+            f.update_sun(z, sun_ned, cov, clock[0])
+
+    def sun_measurements() -> None:
+        for _ in range(n):
+            sun_measurement(f.q_nb)
+
+    per = {label: best_time(fn, repeat) / n * 1e6
+           for label, fn in (("predict", predicts), ("update_gravity", gravities), ("update_sun", suns),
+                             ("sun_measurement", sun_measurements))}
+    per["update_sun"] = max(per["update_sun"] - per.pop("sun_measurement"), 0.0)
+    best = np.inf
+    for k in range(max(1, repeat) + 1):  # the first run warms up
+        w = np.linalg.solve(np.eye(3) + f.gyro_sensitivity, gyro - f.gyro_bias)  # the filter's rate
+        steps = np.arange(1, n + 1)[:, None] * dt
+        q_ahead = multiply(f.q_nb, from_rotvec(w * steps))
+        meas = [sun_measurement(q) for q in q_ahead]
+        t0 = time.perf_counter()
+        for z, cov in meas:
+            clock[0] += dt
+            f.predict(gyro, clock[0])
+            f.update_sun(z, sun_ned, cov, clock[0])
+        if k > 0:
+            best = min(best, time.perf_counter() - t0)
+    per["step"] = best / n * 1e6
+    return per
+
+
+
+def bench_filter(repeat: int) -> Rows:
+    """The attitude filter's speed on one core (:func:`bench_filter_speed`, best of ``repeat``)."""
+    for r in bench_filter_speed(repeat=repeat):
+        kind = r["kind"]
+        yield (f"filter {kind}: predict / update_gravity / update_sun",
+               f"{r['predict_us']:.0f} / {r['update_gravity_us']:.0f} / {r['update_sun_us']:.0f} us")
+        yield f"filter {kind}: predict + update_sun, alternating (a step)", f"{r['step_us']:.0f} us"
+        yield (f"filter {kind}: CPU share, 400 Hz IMU + 50 Hz gravity + 30 Hz camera",
+               f"{100 * r['cpu_share']:.1f} % of one core")
+
+
+BENCHES: dict[str, Callable[[int], Rows]] = {"sun": bench_sun, "render": bench_render, "stokes": bench_stokes,
+                                            "compass": bench_compass, "filter": bench_filter}
+
+
+def report(title: str, rows: Iterable[tuple[str, str]], repeat: int | None = None) -> list[tuple[str, str]]:
+    """Print ``title`` with this machine's description, then each ``(label, value)`` row as it
+    comes; return the rows."""
+    best = f"; best of {repeat}" if repeat is not None else ""
+    print(f"{title} on {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+          f"numpy {np.__version__}{best}", flush=True)
+    out = []
+    for label, value in rows:
+        print(f"  {label:<58} {value}", flush=True)
+        out.append((label, value))
+    return out
+
+
+def run_benchmarks(names: Sequence[str], repeat: int = 5) -> list[tuple[str, str]]:
+    """Run the named benchmarks (of :data:`BENCH_NAMES`), print a table as it goes, return its
+    rows."""
+    unknown = [n for n in names if n not in BENCHES]
+    if unknown:
+        raise PolnavError(f"unknown benchmark {unknown[0]!r}; choose from {', '.join(BENCH_NAMES)}")
+    return report("polnav bench", (row for name in names for row in BENCHES[name](repeat)), repeat)

@@ -5,20 +5,18 @@ import pytest
 import scipy.io
 from scipy.spatial.transform import Rotation
 
+from conftest import BROAD_TRIALS as TRIALS
 from polnav.errors import PolnavError
-from polnav.io.broad import (
+from sims.broad_io import (
+    BROAD_DIR_ENV,
     D_BROAD_TO_NED,
-    DEFAULT_BROAD_DIR,
+    broad_dir,
     broad_quat_to_ned,
     broad_vec_to_frd,
     find_broad_trials,
     load_broad_trial,
     ned_quat_to_broad,
 )
-
-TRIALS = find_broad_trials()
-needs_broad = pytest.mark.skipif(not TRIALS, reason=f"BROAD data not found in {DEFAULT_BROAD_DIR} (it lives beside "
-                                                    "the project in ../shared/data/broad)")
 
 
 def _rot(q):
@@ -41,9 +39,8 @@ def test_quaternion_map_is_D_R_D():
                                _rot(q[:5]).apply(v) @ D, atol=1e-12)
 
 
-@needs_broad
 @pytest.mark.parametrize("path", TRIALS, ids=lambda p: p.stem)
-def test_real_trial_gravity_points_down_in_ned(path):
+def test_real_trial_gravity_points_down_in_ned(path, broad_dir):
     tr = load_broad_trial(path)
     assert tr.name == path.stem and abs(tr.rate_hz - 285.714) < 0.01
     n = tr.n
@@ -67,9 +64,8 @@ def test_real_trial_gravity_points_down_in_ned(path):
     assert np.array_equal(ok, np.isfinite(tr.q_truth_broad).all(axis=1))
 
 
-@needs_broad
-def test_slice():
-    tr = load_broad_trial(TRIALS[0]).slice(1000, 2000)
+def test_slice(broad_dir):
+    tr = load_broad_trial(find_broad_trials(broad_dir)[0]).slice(1000, 2000)
     assert tr.n == 1000 and tr.t[0] == 0.0
     with pytest.raises(PolnavError, match="fewer than 2"):
         tr.slice(5, 6)
@@ -128,3 +124,13 @@ def test_errors(tmp_path):
     txt.write_text("not a mat file")
     with pytest.raises(PolnavError, match="not a readable MATLAB"):
         load_broad_trial(txt)
+
+
+def test_the_directory_is_an_argument_or_the_environment(tmp_path, monkeypatch):
+    monkeypatch.delenv(BROAD_DIR_ENV, raising=False)
+    with pytest.raises(PolnavError, match="--broad-dir"):
+        broad_dir()
+    assert broad_dir(tmp_path) == tmp_path and find_broad_trials(tmp_path) == []
+    scipy.io.savemat(tmp_path / "t.mat", _fake())
+    monkeypatch.setenv(BROAD_DIR_ENV, str(tmp_path))
+    assert find_broad_trials() == [tmp_path / "t.mat"]

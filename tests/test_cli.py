@@ -159,6 +159,27 @@ def test_render_a_catadioptric_camera_file(tmp_path, capsys):
     assert np.allclose(t["sun_camera"], t["sun_body"])  # catadioptric files default to R_body_camera = I
 
 
-def test_bench_sun_prints_its_figures(capsys):
+def test_bench_sun_prints_its_figures(capsys, monkeypatch):
+    """The wording of ``polnav bench sun``, on a thousand positions instead of a million."""
+    import functools
+
+    import polnav.bench
+
+    monkeypatch.setitem(polnav.bench.BENCHES, "sun", functools.partial(polnav.bench.bench_sun, n=1000))
     code, out, _ = run(["bench", "sun", "--repeat", "1"], capsys)
-    assert code == 0 and "M positions/s" in out and "latency" in out
+    assert code == 0 and out.startswith("polnav bench on ") and "best of 1" in out
+    assert "sun: 1e3 random times" in out and "M positions/s" in out and "latency" in out
+
+
+def test_bench_filter_prints_the_step_speed(capsys, monkeypatch):
+    """``polnav bench filter``: the EKF and UKF step in microseconds (a short run)."""
+    import functools
+
+    import polnav.bench
+
+    fast = functools.partial(polnav.bench.bench_filter_speed, n=20)
+    monkeypatch.setattr(polnav.bench, "bench_filter_speed", fast)
+    code, out, _ = run(["bench", "filter", "--repeat", "1"], capsys)
+    assert code == 0
+    for kind in ("ekf", "ukf"):
+        assert f"filter {kind}: predict + update_sun, alternating (a step)" in out and "% of one core" in out

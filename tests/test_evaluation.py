@@ -1,6 +1,6 @@
-"""Evaluation of the attitude filter: BROAD's metrics (analytic cases), the synthesized sun
-observations, VQF on a BROAD slice, the match of observations to the filter's innovations, and
-the benches end to end."""
+"""The benchmarks of sims/: BROAD's metrics (analytic cases), the synthesized sun observations,
+VQF on a BROAD slice, the match of observations to the filter's innovations, and the Monte
+Carlo, the full path and the filter speed end to end."""
 
 import dataclasses
 
@@ -9,18 +9,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
-from polnav.evaluation import (
-    broad_error_angles,
-    broad_errors,
-    error_quat_earth,
-    remove_mean_heading_offset,
-    sun_observations_from_truth,
-)
 from polnav.filter import run_filter
 from polnav.filter.quaternion import multiply as quat_multiply
-from polnav.io.broad import DEFAULT_BROAD_DIR, broad_quat_to_ned, find_broad_trials
-
-needs_broad = pytest.mark.skipif(not find_broad_trials(), reason=f"BROAD data not found in {DEFAULT_BROAD_DIR}")
+from sims.broad import sun_observations_from_truth
+from sims.broad_io import broad_quat_to_ned, load_broad_trial
+from sims.metrics import broad_error_angles, broad_errors, error_quat_earth, on_grid, remove_mean_heading_offset
 
 
 def _q(rot: Rotation) -> np.ndarray:
@@ -137,12 +130,9 @@ def test_sun_observations_from_truth_noise_rate_and_gaps():
 
 
 # -- VQF baseline on a BROAD slice ----------------------------------------------------------
-@needs_broad
-def test_vqf_on_a_broad_slice():
+def test_vqf_on_a_broad_slice(broad_dir):
     vqf = pytest.importorskip("vqf", reason="vqf (PyPI) is the BROAD baseline; pip install vqf")
-    from polnav.io.broad import load_broad_trial
-
-    tr = load_broad_trial(DEFAULT_BROAD_DIR / "10_undisturbed_slow_translation_A.mat").slice(0, 20000)  # 70 s
+    tr = load_broad_trial(broad_dir / "10_undisturbed_slow_translation_A.mat").slice(0, 20000)  # 70 s
     assert tr.movement.any()
     out = vqf.VQF(1.0 / tr.rate_hz).updateBatch(tr.gyro_imu, tr.acc_imu, tr.mag_imu)
     e9 = broad_errors(out["quat9D"], tr.q_truth_broad, tr.movement)
@@ -160,7 +150,7 @@ def test_vqf_on_a_broad_slice():
 def test_observation_status_matches_the_filter_innovations():
     """Each sun observation is found among the history's innovations (or not: the one used to
     initialize), and the counts agree with the filter's health counters."""
-    from polnav.evaluation import _obs_status
+    from sims.flights import observation_status
 
     n, rate = 1000, 100.0
     t = np.arange(1, n + 1) / rate
@@ -170,7 +160,7 @@ def test_observation_status_matches_the_filter_innovations():
     bad = 40
     obs[bad] = dataclasses.replace(obs[bad], sun_body=-obs[bad].sun_body)  # 180 deg off
     hist = run_filter(t, np.zeros((n, 3)), acc, obs, kind="ekf")
-    status = _obs_status(hist, obs)
+    status = observation_status(hist, obs)
     assert status[0] == -1  # the first sun vector initializes the filter (TRIAD), no innovation
     assert status[bad] == 0 and np.all(np.delete(status, [0, bad]) == 1)
     h = hist.health
@@ -178,24 +168,21 @@ def test_observation_status_matches_the_filter_innovations():
     assert h["realignments"] == 0 and h["delayed"] == len(obs) - 1  # latency: fused in the past
 
 
-@needs_broad
-def test_polnav_filters_on_a_broad_slice():
-    from polnav.evaluation import _on_grid
-    from polnav.io.broad import load_broad_trial
-
+def test_polnav_filters_on_a_broad_slice(broad_dir):
     # 30 s at rest then 17 s of movement (which starts at sample 10515)
-    tr = load_broad_trial(DEFAULT_BROAD_DIR / "10_undisturbed_slow_translation_A.mat").slice(6000, 15000)
+    tr = load_broad_trial(broad_dir / "10_undisturbed_slow_translation_A.mat").slice(6000, 15000)
     assert tr.movement.any()
     obs = sun_observations_from_truth(tr.t, tr.q_nb_truth, None, rate_hz=10.0, sigma_deg=0.2, seed=0)
     for kind in ("ekf", "ukf"):
         hist = run_filter(tr.t, tr.gyro_rad_s, tr.acc_m_s2, obs, kind=kind)
-        e = broad_errors(_on_grid(hist.t, hist.q_nb, tr.t), tr.q_nb_truth, tr.movement)
+        e = broad_errors(on_grid(hist.t, hist.q_nb, tr.t), tr.q_nb_truth, tr.movement)
         assert e["heading_rmse_deg"] < 2.0 and e["inclination_rmse_deg"] < 2.0, (kind, e)
 
 
 def test_flight_bench_and_speed_run():
     """The machinery (cases, counts, NEES, ratios), not the filter's accuracy."""
-    from polnav.evaluation import bench_filter_speed, evaluate_flights
+    from polnav.bench import bench_filter_speed
+    from sims.flights import evaluate_flights
 
     rows = evaluate_flights(2, kinds=("ekf",), duration_s=10.0, imu_rate_hz=100.0, workers=1)
     assert [r["case"] for r in rows] == ["clear", "10 % corrupted", "200 ms latency"]
@@ -214,7 +201,7 @@ def test_flight_bench_and_speed_run():
 
 def test_flight_bench_with_airspeed_runs():
     """evaluate_flights(airspeed=True) passes the flight's airspeed to the filter."""
-    from polnav.evaluation import evaluate_flights
+    from sims.flights import evaluate_flights
 
     rows = evaluate_flights(1, kinds=("ekf",), duration_s=8.0, imu_rate_hz=100.0, workers=1,
                             cases=(("clear", 0.0, 0.0),), airspeed=True)
@@ -224,7 +211,7 @@ def test_flight_bench_with_airspeed_runs():
 def test_flight_bench_with_the_horizon_fuses_roll_pitch():
     """evaluate_flights(horizon_sigma_deg=) adds the horizon's roll/pitch: a tilt reference the
     accelerometer's offset and the turns do not bias, so roll/pitch come out better."""
-    from polnav.evaluation import evaluate_flights
+    from sims.flights import evaluate_flights
 
     kw = dict(kinds=("ekf",), duration_s=10.0, imu_rate_hz=100.0, workers=1, cases=(("clear", 0.0, 0.0),))
     sun_only = evaluate_flights(2, **kw)[0]
@@ -238,7 +225,7 @@ def test_flight_bench_with_the_horizon_fuses_roll_pitch():
 def test_corrupted_horizon_fixes_are_corrupted_and_counted_too():
     """With the horizon, the corrupted fraction applies to its roll/pitch fixes as well, and the
     gate's rejections are matched to both kinds of observation."""
-    from polnav.evaluation import evaluate_flights
+    from sims.flights import evaluate_flights
 
     kw = dict(kinds=("ekf",), duration_s=10.0, imu_rate_hz=100.0, workers=1, horizon_sigma_deg=0.25,
               cases=(("corrupted", 0.2, 0.0),))
@@ -252,7 +239,7 @@ def test_full_path_flights_render_fuse_and_score():
     """evaluate_rendered_flights: frames rendered and run through the blind compass, its sun
     vectors and horizon roll/pitch fused; a short flight gives a fix on every frame and a
     sub-degree attitude."""
-    from polnav.evaluation import evaluate_rendered_flights
+    from sims.rendered import evaluate_rendered_flights
 
     (r,) = evaluate_rendered_flights(1, ("ekf",), duration_s=4.0, imu_rate_hz=100.0, camera_rate_hz=1.0,
                                      size=(306, 256), settle_s=1.0, workers=1)

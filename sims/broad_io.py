@@ -7,7 +7,7 @@ NaN where the optical system lost track), ``opt_pos`` (m), ``movement`` (mask of
 error metrics use) and ``sampling_rate`` (Hz).
 
 Frames. BROAD's world is z-up (its files call it ENU) and its IMU frame is the sensor's own
-axes with z out of the top of the housing. polnav works in NED/FRD (CONVENTIONS.md); both sides
+axes with z out of the top of the housing. polnav works in NED/FRD (docs/conventions.md); both sides
 are mapped by ``D = diag(1, -1, -1)``, a proper rotation (180 deg about x):
 
 * ``R_nb = D @ R_wi @ D``; as quaternions ``q_nb = [w, x, -y, -z]`` of ``q_wi``;
@@ -17,10 +17,14 @@ So the world "north" axis of a BROAD trial is BROAD's world x axis (its files sa
 headings of a trial are consistent with its ground truth, not geographic. At rest the
 accelerometer then reads ``R_nb @ acc_frd ~ [0, 0, -g]`` (checked by ``tests/test_broad.py`` on
 the real files).
+
+Where the trials are: a directory given by the caller (``--broad-dir``) or the environment
+variable ``POLNAV_BROAD_DIR`` (:func:`broad_dir`).
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,12 +34,11 @@ from numpy.typing import NDArray
 from polnav.errors import PolnavError
 from polnav.geometry import unit
 
-__all__ = ["BROAD_KEYS", "DEFAULT_BROAD_DIR", "D_BROAD_TO_NED", "BroadTrial", "broad_quat_to_ned", "broad_vec_to_frd",
-           "find_broad_trials", "load_broad_trial", "ned_quat_to_broad"]
+__all__ = ["BROAD_DIR_ENV", "BROAD_KEYS", "D_BROAD_TO_NED", "BroadTrial", "broad_dir", "broad_quat_to_ned",
+           "broad_vec_to_frd", "find_broad_trials", "load_broad_trial", "ned_quat_to_broad"]
 
-#: Where the project's tests and benchmarks find the BROAD trials: ``shared/data/broad`` beside
-#: the project root.
-DEFAULT_BROAD_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "broad"
+#: The environment variable naming the directory of the BROAD trials.
+BROAD_DIR_ENV = "POLNAV_BROAD_DIR"
 
 #: The keys every BROAD trial file holds (``opt_pos`` and ``info`` are optional here).
 BROAD_KEYS = ("imu_gyr", "imu_acc", "imu_mag", "opt_quat", "movement", "sampling_rate")
@@ -49,10 +52,20 @@ _V_SIGNS = np.diag(D_BROAD_TO_NED)
 _Q_SIGNS = np.concatenate([[1.0], _V_SIGNS])
 
 
+def broad_dir(directory: str | Path | None = None) -> Path:
+    """The BROAD directory: ``directory`` if given, else ``$POLNAV_BROAD_DIR``. Raises
+    :class:`PolnavError` when neither is set."""
+    if directory is None:
+        directory = os.environ.get(BROAD_DIR_ENV) or None
+    if directory is None:
+        raise PolnavError(f"where are the BROAD trials? pass --broad-dir DIR or set {BROAD_DIR_ENV}")
+    return Path(directory)
+
+
 def find_broad_trials(directory: str | Path | None = None) -> list[Path]:
-    """The BROAD trial files (``*.mat``, sorted) in ``directory`` (default
-    :data:`DEFAULT_BROAD_DIR`); empty if there are none or the folder does not exist."""
-    d = DEFAULT_BROAD_DIR if directory is None else Path(directory)
+    """The BROAD trial files (``*.mat``, sorted) in :func:`broad_dir` ``(directory)``; empty if
+    there are none or the folder does not exist."""
+    d = broad_dir(directory)
     return sorted(d.glob("*.mat")) if d.is_dir() else []
 
 
