@@ -62,16 +62,9 @@ from polnav.camera.render import (
 )
 from polnav.compass.heading import heading_from_sun
 from polnav.errors import PolnavError
+from polnav.geometry import tangent_basis
 
 __all__ = ["expected_stokes_image", "heading_crlb", "sun_crlb"]
-
-
-def _tangent_basis(s: NDArray) -> NDArray:
-    """(3, 2): two unit vectors perpendicular to ``s`` and to each other."""
-    a = np.eye(3)[int(np.argmin(np.abs(s)))]
-    t1 = np.cross(s, a)
-    t1 /= np.linalg.norm(t1)
-    return np.stack([t1, np.cross(s, t1)], axis=1)
 
 
 def _check(camera: Camera, scene: Scene, method: str) -> None:
@@ -155,7 +148,7 @@ def sun_crlb(camera: Camera, scene: Scene, *, method: str = "interpolate",
     E = np.cross(s, d)
     sin_g = np.linalg.norm(E, axis=1)  # |s x d|, > 0 since DoP >= min_dop > 0 away from the sun
     E /= sin_g[:, None]
-    B = _tangent_basis(s)
+    B = tangent_basis(s)
     g = -(E @ B) / sin_g[:, None]  # d alpha_i / d x, x on the tangent basis
     w = 1.0 / sig[ok] ** 2
     F = (g * w[:, None]).T @ g

@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from polnav.camera.inverse import StokesImage
 from polnav.errors import PolnavError
+from polnav.geometry import tangent_basis
 
 __all__ = ["SunFix", "SunFixQuality", "estimate_sun_vector"]
 
@@ -128,15 +129,6 @@ def _cross(a: NDArray, b: NDArray) -> NDArray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _tangent_basis(s: NDArray) -> NDArray:
-    """(2, 3): rows ``t1``, ``t2 = s x t1``, unit vectors perpendicular to ``s`` and to each other."""
-    k = int(np.argmin(np.abs(s)))
-    t1 = -s[k] * s
-    t1[k] += 1.0  # e_k minus its component along s
-    t1 /= np.linalg.norm(t1)
-    return np.array([t1, _cross(s, t1)])
-
-
 def _residuals(E: NDArray, F: NDArray, s: NDArray) -> tuple[NDArray, NDArray, NDArray]:
     """AoP residuals ``delta = atan(a / b)`` (radians, in [-pi/2, pi/2]), ``a = E.s`` and ``b = F.s``
     (``E``, ``F`` (3, n))."""
@@ -148,7 +140,7 @@ def _jacobian(D: NDArray, s: NDArray, a: NDArray, b: NDArray) -> tuple[NDArray, 
     """``J = d delta / d x`` (2, n) on the tangent basis ``T`` (2, 3) of ``s``, and ``T``. As
     ``(d, E, F)`` is orthonormal, ``d delta / d s = (b E - a F) / (a^2 + b^2) = (s x d) / (a^2 + b^2)``,
     so ``J_k = ((t_k x s) . d) / (a^2 + b^2)`` with ``t1 x s = -t2``, ``t2 x s = t1``."""
-    T = _tangent_basis(s)
+    T = tangent_basis(s).T
     return (np.array([-T[1], T[0]]) @ D) / (a * a + b * b), T
 
 
