@@ -4,6 +4,7 @@ a message naming the file and the key for every kind of bad input."""
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 import json
 
 import numpy as np
@@ -16,14 +17,18 @@ from polnav.camera.presets import (
     default_fisheye_spec,
     default_pinhole_spec,
 )
-from polnav.camera.spec import CameraSpec, MirrorSpec, PolarizerSpec, SensorSpec
+from polnav.camera.polarizer import PolarizerSpec
+from polnav.camera.sensor import SensorSpec
+from polnav.camera.camera import Camera
+from polnav.camera.spec import CatadioptricSpec, FisheyeSpec, PinholeSpec
 from polnav.errors import PolnavError
 from polnav.geometry import R_BODY_CAMERA_UP, euler_zyx_to_matrix
-from polnav.io.camera_file import camera_to_dict, load_camera, parse_camera, save_camera
+from polnav.io.camera_file import camera_to_dict, parse_camera, read_camera, read_camera_spec, write_camera
+from polnav.optics.mirror_spec import MirrorSpec
 
 
 def minimal() -> dict:
-    """The CONVENTIONS example, with numbers."""
+    """The docs/conventions.md example, with numbers."""
     return {
         "model": "fisheye",
         "width": 2448,
@@ -34,9 +39,8 @@ def minimal() -> dict:
     }
 
 
-def stack_spec() -> CameraSpec:
-    return CameraSpec(
-        model="pinhole",
+def stack_spec() -> PinholeSpec:
+    return PinholeSpec(
         width=641,
         height=479,
         K=np.array([[800.0, 0, 320.2], [0, 801.5, 239.7], [0, 0, 1]]),
@@ -59,8 +63,8 @@ def test_dict_and_file_round_trip(spec, tmp_path):
     assert parse_camera(camera_to_dict(spec)) == spec
     json.dumps(camera_to_dict(spec))  # plain data
     path = tmp_path / "cam.json"
-    save_camera(spec, path)
-    back = load_camera(path)
+    write_camera(spec, path)
+    back = read_camera_spec(path)
     assert back == spec
     assert isinstance(back.width, int) and back.K.dtype == np.float64
     assert not back.K.flags.writeable and not back.R_body_camera.flags.writeable
@@ -101,9 +105,8 @@ pattern_deg = [[90, 45], [135, 0]]
 full_well_e = 10500
 """
     )
-    spec = load_camera(path)
-    assert spec == CameraSpec(
-        model="pinhole",
+    spec = read_camera_spec(path)
+    assert spec == PinholeSpec(
         width=1224,
         height=1024,
         K=default_pinhole_spec(1224, 1024).K,
@@ -114,7 +117,7 @@ full_well_e = 10500
     bad = tmp_path / "bad.toml"
     bad.write_text('model = "pinhole"\nwidth = \n')
     with pytest.raises(PolnavError, match=r"bad\.toml: invalid TOML"):
-        load_camera(bad)
+        read_camera_spec(bad)
 
 
 # -- errors --------------------------------------------------------------------------------
@@ -207,18 +210,19 @@ def full() -> dict:
     return d
 
 
-def test_the_valid_base_case_parses():
-    parse_camera(full())
+def test_the_valid_base_case_parses_to_its_typed_spec():
+    spec = parse_camera(full())
+    assert type(spec) is FisheyeSpec and spec.model == "fisheye"
+    assert spec == FisheyeSpec(2448, 2048, np.array(minimal()["K"]), np.array(minimal()["D"]))
+    assert spec == replace(default_fisheye_spec(), fov_deg=None)  # the preset is the example
 
 
 def test_fov_limits_the_rays_of_the_lens():
-    from polnav.camera.lens import build_lens
-
     d = full()
     d["fov_deg"] = 185.0
     spec = parse_camera(d)
     assert spec.fov_deg == 185.0 and "fov_deg" not in camera_to_dict(parse_camera(full()))
-    lens = build_lens(spec)
+    lens = spec.lens()
     assert np.rad2deg(lens.max_theta_rad) == pytest.approx(92.5)
     rays = lens.pixel_to_ray(np.array([[1223.5 + 840.0, 1023.5], [1223.5 + 700.0, 1023.5]]))
     assert np.isnan(rays[0]).all() and np.isfinite(rays[1]).all()
@@ -229,7 +233,7 @@ def assert_file_error(description: dict, path, words) -> str:
     with the path and contains every one of ``words``; returns the message."""
     path.write_text(json.dumps(description))
     with pytest.raises(PolnavError) as e:
-        load_camera(path)
+        read_camera_spec(path)
     msg = str(e.value)
     assert msg.startswith(f"{path}: ")
     for w in words:
@@ -292,7 +296,7 @@ def test_invalid_json(text, words, tmp_path):
     path = tmp_path / "cam.json"
     path.write_text(text)
     with pytest.raises(PolnavError) as e:
-        load_camera(path)
+        read_camera_spec(path)
     assert str(e.value).startswith(f"{path}: ")
     for w in words:
         assert w in str(e.value)
@@ -300,21 +304,25 @@ def test_invalid_json(text, words, tmp_path):
 
 def test_unreadable_files(tmp_path):
     with pytest.raises(PolnavError, match=r"nope\.json: cannot read camera file"):
-        load_camera(tmp_path / "nope.json")
+        read_camera_spec(tmp_path / "nope.json")
     with pytest.raises(PolnavError, match="cannot read camera file"):
-        load_camera(tmp_path)  # a directory
+        read_camera_spec(tmp_path)  # a directory
     binary = tmp_path / "cam.json"
     binary.write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(PolnavError, match=r"cam\.json: camera file is not UTF-8"):
-        load_camera(binary)
+        read_camera_spec(binary)
 
 
-def test_save_refuses_an_invalid_spec(tmp_path):
-    spec = CameraSpec("pinhole", 640, 480, np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]), np.zeros(3))
+def test_an_invalid_spec_cannot_be_made_nor_written(tmp_path):
+    K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
+    with pytest.raises(PolnavError, match=r"D must be a list of 0 or 4 or 5 numbers for model 'pinhole', got 3"):
+        PinholeSpec(640, 480, K, np.zeros(3))
     path = tmp_path / "cam.json"
-    with pytest.raises(PolnavError, match=r"cam\.json: D must be"):
-        save_camera(spec, path)
+    with pytest.raises(PolnavError, match=r"cam\.json: write_camera takes a Camera or a camera spec"):
+        write_camera(camera_to_dict(PinholeSpec(640, 480, K, np.zeros(5))), path)
     assert not path.exists()
+    write_camera(Camera(PinholeSpec(640, 480, K, np.zeros(5))), path)
+    assert read_camera(path).spec == PinholeSpec(640, 480, K, np.zeros(5))
 
 
 # -- fuzz: bad content is a PolnavError or a valid spec, never another exception ------------
@@ -377,16 +385,14 @@ def test_catadioptric_round_trip(mirror, tmp_path):
              polarizer={"layout": "stack", "angles_deg": [0, 60, 120]},
              R_body_camera=euler_zyx_to_matrix(0.02, -0.01, 0.0).tolist())
     spec = parse_camera(d)
-    assert spec.model == "catadioptric" and spec.K is None and spec.D is None and spec.fov_deg is None
-    assert spec.mirror == MirrorSpec(**mirror) and spec.index == 1.44 + 5.23j
+    assert type(spec) is CatadioptricSpec and spec.model == "catadioptric"
+    assert spec.mirror == MirrorSpec(**mirror, index=1.44 + 5.23j)
     assert spec.centre_px == (695.5, 519.5) and spec.occlusion_radius_px == 30.0
     assert parse_camera(camera_to_dict(spec)) == spec
     json.dumps(camera_to_dict(spec))
     path = tmp_path / "cata.json"
-    save_camera(spec, path)
-    assert load_camera(path) == spec
-    from polnav.camera.camera import Camera
-
+    write_camera(spec, path)
+    assert read_camera_spec(path) == spec
     cam = Camera(spec)
     assert cam.lens.occlusion_radius_px == 30.0 and cam.lens.centre_px == (695.5, 519.5)
 
@@ -399,11 +405,9 @@ def test_catadioptric_defaults_and_preset():
     for preset in (default_catadioptric_spec(), default_catadioptric_spec(1392, 1040, 12, (0, 60, 120)),
                    default_catadioptric_spec(256, 256)):
         assert parse_camera(camera_to_dict(preset)) == preset
-    from polnav.camera.lens import build_lens
-
-    lens = build_lens(default_catadioptric_spec())
+    lens = default_catadioptric_spec().lens()
     assert 0.9 * 512 < lens.rim_radius_px < 511.5  # the mirror fills most of the 1024 x 1024 frame
-    lens = build_lens(default_catadioptric_spec(1392, 1040))
+    lens = default_catadioptric_spec(1392, 1040).lens()
     assert lens.rim_radius_px < 519.5
     with pytest.raises(PolnavError, match="width"):
         default_catadioptric_spec(8, 256)

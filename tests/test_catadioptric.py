@@ -13,7 +13,6 @@ import pytest
 from polnav.camera.camera import Camera, apply_per_sample
 from polnav.camera.catadioptric import CatadioptricLens
 from polnav.camera.inverse import stokes_image
-from polnav.camera.lens import build_lens
 from polnav.camera.mirror_calibration import (
     estimate_mirror_normals,
     fit_mirror,
@@ -21,7 +20,8 @@ from polnav.camera.mirror_calibration import (
 )
 from polnav.camera.presets import default_catadioptric_spec, default_pinhole_spec
 from polnav.camera.render import NoiseSpec, Scene, render_frames
-from polnav.camera.spec import MirrorSpec, PolarizerSpec
+from polnav.camera.polarizer import PolarizerSpec
+from polnav.optics.mirror_spec import MirrorSpec
 from polnav.camera.stokes import aop_dop
 from polnav.errors import PolnavError
 from polnav.geometry import direction_ned, euler_zyx_to_matrix
@@ -68,7 +68,7 @@ def away_from_horizon(cam, scene, img, margin_deg=2.0):
 
 # -- geometry ------------------------------------------------------------------------------
 def test_pixels_and_rays_round_trip_on_the_valid_annulus():
-    lens = build_lens(spec(256))
+    lens = (spec(256)).lens()
     assert isinstance(lens, CatadioptricLens)
     u, v = lens.grid_pixels()
     rays = lens.grid_rays()
@@ -95,7 +95,7 @@ def test_pixels_and_rays_round_trip_on_the_valid_annulus():
                                     MirrorSpec("parabolic", R_m=0.02, h_m=0.02),
                                     MirrorSpec("hyperbolic", R_m=0.02, h_m=0.01, e=1.4)])
 def test_other_mirrors_round_trip_and_obey_reflection_at_each_pixel(mirror):
-    lens = build_lens(spec(128, mirror=mirror))
+    lens = (spec(128, mirror=mirror)).lens()
     u, v = lens.grid_pixels()
     rays = lens.grid_rays()
     ok = np.isfinite(rays[..., 0])
@@ -114,7 +114,7 @@ def test_other_mirrors_round_trip_and_obey_reflection_at_each_pixel(mirror):
 
 
 def test_polarization_axes_are_the_s_direction():
-    lens = build_lens(spec(128))
+    lens = (spec(128)).lens()
     rays = lens.grid_rays()
     ok = np.isfinite(rays[..., 0])
     a = lens.polarization_axes(rays)[ok]
@@ -295,8 +295,12 @@ def test_catadioptric_lens_rejects_bad_parameters():
         CatadioptricLens(m, 100, 100, (50, 50), 1e-3, index=1.4 - 5j)
     with pytest.raises(PolnavError, match="Mirror"):
         CatadioptricLens("sphere", 100, 100, (50, 50), 1e-3)
-    with pytest.raises(PolnavError, match="a catadioptric camera spec needs mirror"):
-        build_lens(replace(spec(64), mirror=None))
+    with pytest.raises(PolnavError, match="mirror must be a MirrorSpec, got NoneType"):
+        replace(spec(64), mirror=None)
+    with pytest.raises(PolnavError, match="centre_px .* lies outside the 64x64 image"):
+        replace(spec(64), centre_px=(80.0, 10.0))
+    with pytest.raises(PolnavError, match=r"mirror: parabolic mirror apex height h_m \(metres\) must be > 0"):
+        replace(spec(64), mirror=MirrorSpec("parabolic", R_m=0.02, h_m=-1.0))
     lens = CatadioptricLens(ParabolicMirror(0.01, 0.02), 100, 100, (50, 50), 4e-4)
     assert "ParabolicMirror" in repr(lens) and lens.K is None and lens.D is None
 

@@ -9,7 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from polnav.camera.lens import FisheyeLens, LensModel, PinholeLens, build_lens
+from polnav.camera.fisheye import FisheyeLens
+from polnav.camera.lens import LensModel
+from polnav.camera.pinhole import PinholeLens
 from polnav.camera.presets import default_fisheye_spec, default_pinhole_spec
 from polnav.camera.spec import CameraSpec
 from polnav.errors import PolnavError
@@ -254,7 +256,7 @@ def test_pixels_outside_the_image_are_nan_unless_asked():
 
 # -- shapes and grids ----------------------------------------------------------------------
 def test_grid_rays_full_frame_and_superpixels():
-    lens = build_lens(default_fisheye_spec(612, 512))
+    lens = default_fisheye_spec(612, 512).lens()
     full = lens.grid_rays()
     assert full.shape == (512, 612, 3)
     np.testing.assert_array_equal(full[7, 11], lens.pixel_to_ray([11.0, 7.0]))
@@ -267,7 +269,7 @@ def test_grid_rays_full_frame_and_superpixels():
 
 
 def test_any_leading_shape_and_bad_shapes():
-    lens = build_lens(default_pinhole_spec(612, 512))
+    lens = default_pinhole_spec(612, 512).lens()
     uv = np.random.default_rng(0).uniform(0, 500, (4, 5, 6, 2))
     rays = lens.pixel_to_ray(uv)
     assert rays.shape == (4, 5, 6, 3)
@@ -296,23 +298,33 @@ def test_constructor_rejects_bad_intrinsics():
         FisheyeLens(K, [0, 0, 0, 0], 1200, 1000, max_theta_rad=-1)
 
 
-def test_build_lens_picks_the_model():
+def test_each_spec_builds_its_lens_with_the_spec_s_numbers():
     from polnav.camera.catadioptric import CatadioptricLens
     from polnav.camera.presets import default_catadioptric_spec
+    from polnav.optics.mirrors import SphericalMirror
 
-    assert isinstance(build_lens(default_fisheye_spec()), FisheyeLens)
-    assert isinstance(build_lens(default_pinhole_spec()), PinholeLens)
-    assert isinstance(build_lens(default_catadioptric_spec(256, 256)), CatadioptricLens)
+    for spec, kind in ((default_fisheye_spec(612, 512), FisheyeLens), (default_pinhole_spec(612, 512), PinholeLens)):
+        lens = spec.lens()
+        assert type(lens) is kind and (lens.width, lens.height) == (spec.width, spec.height)
+        assert np.array_equal(lens.K, spec.K) and np.array_equal(lens.D, spec.D)
+    fish = default_fisheye_spec(612, 512).lens()
+    assert fish.max_theta_rad == pytest.approx(np.radians(185.0 / 2), abs=1e-15)
+    assert default_pinhole_spec(612, 512).lens().max_theta_rad < np.pi / 2
+    cata = default_catadioptric_spec(256, 200)
+    lens = cata.lens()
+    assert type(lens) is CatadioptricLens and lens.mirror == SphericalMirror(0.02)
+    assert lens.centre_px == cata.centre_px == (127.5, 99.5)
+    assert lens.pixel_scale_m == cata.pixel_scale_m and lens.index == cata.mirror.index == 1.44 + 5.23j
     spec = default_fisheye_spec()
-    with pytest.raises(PolnavError, match="model"):
-        build_lens(CameraSpec("orthographic", spec.width, spec.height, spec.K, spec.D))
+    with pytest.raises(PolnavError, match="abstract"):
+        CameraSpec(spec.width, spec.height)
 
 
 # -- presets -------------------------------------------------------------------------------
 def test_default_fisheye_image_circle_fits_the_sensor():
     for w, h in [(2448, 2048), (1224, 1024), (612, 512)]:
         spec = default_fisheye_spec(w, h)
-        lens = build_lens(spec)
+        lens = spec.lens()
         assert (lens.width, lens.height) == (w, h) and lens.max_theta_rad >= np.radians(92.5)
         rim = lens.ray_to_pixel(rays_from_angles(np.full(360, np.radians(92.5)), np.radians(np.arange(360.0))))
         assert np.all(np.isfinite(rim))
@@ -320,7 +332,7 @@ def test_default_fisheye_image_circle_fits_the_sensor():
 
 
 def test_default_presets_scale_with_binning():
-    full, half = build_lens(default_fisheye_spec()), build_lens(default_fisheye_spec(1224, 1024))
+    full, half = default_fisheye_spec().lens(), default_fisheye_spec(1224, 1024).lens()
     uv_full = np.random.default_rng(0).uniform(0, 2000, (1000, 2))
     np.testing.assert_allclose(half.pixel_to_ray((uv_full + 0.5) / 2 - 0.5), full.pixel_to_ray(uv_full), atol=1e-12)
     with pytest.raises(PolnavError, match="aspect"):
@@ -330,7 +342,7 @@ def test_default_presets_scale_with_binning():
 
 
 def test_default_pinhole_has_about_90_deg_horizontal_fov():
-    lens = build_lens(default_pinhole_spec())
+    lens = default_pinhole_spec().lens()
     left, right = lens.pixel_to_ray([[-0.5, lens.K[1, 2]], [lens.width - 0.5, lens.K[1, 2]]])
     assert np.degrees(angle_between(left, right)) == pytest.approx(90, abs=6)
     assert np.all(np.isfinite(lens.grid_rays(step=8)))
@@ -368,7 +380,7 @@ def test_polarization_axes_are_unit_and_perpendicular(seed):
 
 
 def test_polarization_axes_on_and_near_the_axis_are_the_camera_axes():
-    lens = build_lens(default_fisheye_spec(612, 512))
+    lens = default_fisheye_spec(612, 512).lens()
     np.testing.assert_array_equal(lens.polarization_axes([0, 0, 1.0]), [1, 0, 0])
     np.testing.assert_array_equal(np.cross([0, 0, 1.0], lens.polarization_axes([0, 0, 1.0])), [0, 1, 0])
     near = rays_from_angles(np.full(64, 1e-7), np.linspace(-np.pi, np.pi, 64))
@@ -403,7 +415,7 @@ def test_image_aop_is_phi_plus_chi_at_random_pixels(seed):
 def test_the_90_degree_trap():
     """Near the axis, an E-vector along camera +x shows as AoP 0 and one along +y as 90 deg
     (not the other way round, and not rotated by phi)."""
-    lens = build_lens(default_fisheye_spec(612, 512))
+    lens = default_fisheye_spec(612, 512).lens()
     rng = np.random.default_rng(3)
     d = rays_from_angles(rng.uniform(0, 1e-3, 500), rng.uniform(-np.pi, np.pi, 500))
     for e, want in (([1.0, 0, 0], 0.0), ([0, 1.0, 0], np.pi / 2), ([1.0, 1.0, 0], np.pi / 4), ([1.0, -1.0, 0], -np.pi / 4)):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from polnav.camera.spec import MirrorSpec
+from polnav.optics.mirror_spec import MirrorSpec
 from polnav.errors import PolnavError
 from polnav.optics.mirrors import (
     HyperbolicMirror,

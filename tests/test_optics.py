@@ -17,16 +17,18 @@ from polnav.optics.fresnel import (
 from polnav.optics.mueller import (
     MAX_INCIDENCE_RAD,
     MIN_ABS_COS_DELTA,
-    incidence_from_unpolarized_dop,
     incident_from_reflected,
     linear_transfer,
     linear_transfer_inverse,
-    max_unpolarized_dop,
     partial_polarizer,
     reflected_stokes,
     retarder,
     rotator,
     specular_reflection,
+)
+from polnav.optics.unpolarized import (
+    incidence_from_unpolarized_dop,
+    max_unpolarized_dop,
     unpolarized_reflection_dop,
 )
 from polnav.sky.model import SkyRadiance

@@ -6,13 +6,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from polnav.camera.polarizer import (
+    SONY_PATTERN_DEG,
     DofpLayout,
+    PolarizerSpec,
     StackLayout,
     analyzer_intensity,
     analyzer_matrix,
     layout_from_spec,
 )
-from polnav.camera.spec import SONY_PATTERN_DEG, PolarizerSpec
 from polnav.camera.stokes import aop_dop, stokes_from_aop_dop, stokes_from_intensities
 from polnav.errors import PolnavError
 

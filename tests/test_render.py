@@ -9,7 +9,7 @@ from polnav.camera.camera import Camera
 from polnav.camera.inverse import stokes_image
 from polnav.camera.presets import default_fisheye_spec, default_pinhole_spec
 from polnav.camera.render import NoiseSpec, Scene, render_frames, scene_stokes
-from polnav.camera.spec import PolarizerSpec
+from polnav.camera.polarizer import PolarizerSpec
 from polnav.camera.stokes import aop_dop, aop_sigma
 from polnav.errors import PolnavError
 from polnav.geometry import direction_ned, euler_zyx_to_matrix

@@ -7,13 +7,15 @@ check fails at a z-score of 5, which a correct implementation hits with probabil
 import numpy as np
 import pytest
 
+from polnav.camera.camera import Camera
 from polnav.camera.sensor import (
     GAUSSIAN_SHOT_THRESHOLD_E,
     SensorModel,
+    SensorSpec,
     thesis_gaussian_noise,
     thesis_speckle_noise,
 )
-from polnav.camera.spec import CameraSpec, SensorSpec
+from polnav.camera.spec import PinholeSpec
 from polnav.errors import PolnavError
 
 Z = 5.0
@@ -36,8 +38,8 @@ def test_defaults_and_from_spec():
     got = (t.bit_depth, t.black_level, t.full_well_e, t.read_noise_e, t.extinction_ratio)
     assert got == (12, 64, 20000.0, 3.0, 150.0)
     assert t.dtype == np.uint16 and t.gain_dn_per_e == pytest.approx((4095 - 64) / 20000)
-    cam = CameraSpec("pinhole", 4, 4, np.eye(3), np.zeros(5), bit_depth=10, black_level=16)
-    assert SensorModel.from_camera_spec(cam) == SensorModel.from_spec(SensorSpec(), 10, 16)
+    cam = Camera(PinholeSpec(4, 4, [[2.0, 0, 1.5], [0, 2.0, 1.5], [0, 0, 1]], np.zeros(5), bit_depth=10, black_level=16))
+    assert cam.sensor == SensorModel.from_spec(SensorSpec(), 10, 16)
 
 
 @pytest.mark.parametrize(

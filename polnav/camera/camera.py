@@ -4,20 +4,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from polnav.camera.lens import LensModel, build_lens
+from polnav.camera._arrays import readonly as _readonly
+from polnav.camera.lens import LensModel
 from polnav.camera.polarizer import DofpLayout, StackLayout, layout_from_spec
 from polnav.camera.sensor import SensorModel
 from polnav.camera.spec import CameraSpec
+from polnav.camera.structured_inverse import StructuredInverse
+from polnav.errors import PolnavError
 from polnav.parallel import map_chunks
 
-if TYPE_CHECKING:
-    from polnav.camera.catadioptric import StructuredInverse
+__all__ = ["Camera", "apply_per_sample"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,15 +34,13 @@ class Camera:
     sensor: SensorModel = field(init=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "lens", build_lens(self.spec))
-        object.__setattr__(self, "layout", layout_from_spec(self.spec.polarizer))
-        object.__setattr__(self, "sensor", SensorModel.from_camera_spec(self.spec))
-
-    @classmethod
-    def from_file(cls, path: str | Path) -> Camera:
-        from polnav.io.camera_file import load_camera
-
-        return cls(load_camera(path))
+        spec = self.spec
+        if not isinstance(spec, CameraSpec):
+            raise PolnavError(f"a Camera is built from a camera spec (FisheyeSpec, PinholeSpec or CatadioptricSpec), "
+                              f"got {type(spec).__name__}")
+        object.__setattr__(self, "lens", spec.lens())
+        object.__setattr__(self, "layout", layout_from_spec(spec.polarizer))
+        object.__setattr__(self, "sensor", SensorModel.from_spec(spec.sensor, spec.bit_depth, spec.black_level))
 
     @property
     def width(self) -> int:
@@ -111,15 +109,13 @@ class Camera:
 
     def sample_structured_inverse(self, superpixel: bool) -> StructuredInverse | None:
         """The lens' Stokes-transfer inverse at the superpixel or pixel rays in structured form
-        (cached): a :class:`~polnav.camera.catadioptric.StructuredInverse` of shape ``(h, w)``,
+        (cached): a :class:`~polnav.camera.structured_inverse.StructuredInverse` of shape ``(h, w)``,
         or None if the lens has no such form (or no transfer at all)."""
         key = "_sinv_super" if superpixel else "_sinv_pixel"
         if key not in self.__dict__:
             structured = getattr(self.lens, "stokes_transfer_inverse_structured", None)
             got = None
             if structured is not None:
-                from polnav.camera.catadioptric import StructuredInverse
-
                 rays = self.superpixel_rays if superpixel else self.pixel_rays
                 flat = rays.reshape(-1, 3)
                 ok = np.isfinite(flat[:, 0])
@@ -140,7 +136,7 @@ class Camera:
         """Reflected image-frame Stokes ``(h, w, 3)`` at the superpixel or pixel rays -> the
         incident ones: ``apply_per_sample(T^-1, stokes)`` with ``T^-1`` of
         :meth:`sample_transfer_inverse`, by the lens' structured form where it has one
-        (:meth:`sample_structured_inverse`, about twice as fast), equal to rounding. Not masked by
+        (:meth:`sample_structured_inverse`), equal to rounding. Not masked by
         ``well_conditioned``. ``overwrite``: the result may be written over ``stokes`` (and is
         then ``stokes`` itself) when that is a writeable C-contiguous float64 array, which saves
         allocating (page-faulting) a new one. A lens without a transfer returns ``stokes``."""
@@ -160,7 +156,7 @@ class Camera:
 def apply_per_sample(T: NDArray, x: NDArray, chunk: int = 1 << 17) -> NDArray:
     """``T[..., i, j] @ x[..., j]`` for per-sample 3x3 matrices: a sum of coefficient planes in
     cache-sized chunks on the thread pool, several times faster than a batched matmul or einsum.
-    ``T`` a view of a planar ``(3, 3, N)`` array. Memory bound: about 65 ms for 4 Mpixel here."""
+    ``T`` a view of a planar ``(3, 3, N)`` array."""
     shape = x.shape
     n = int(np.prod(shape[:-1]))
     planar = np.moveaxis(T.reshape(n, 3, 3), 0, -1)  # (3, 3, N), no copy for planar storage
@@ -180,8 +176,3 @@ def apply_per_sample(T: NDArray, x: NDArray, chunk: int = 1 << 17) -> NDArray:
 
     map_chunks(work, n, chunk)
     return out.reshape(shape)
-
-
-def _readonly(a: NDArray) -> NDArray:
-    a.setflags(write=False)
-    return a

@@ -1,7 +1,7 @@
 """The thesis' catadioptric sensor (Shabayek 2012, ch. 4): a telecentric polarization camera
 looking down the axis of a convex metallic mirror, which shows it the sky by reflection.
 
-**Camera frame**: the telecentric camera's OpenCV frame (CONVENTIONS): ``x`` right in the
+**Camera frame**: the telecentric camera's OpenCV frame (docs/conventions.md): ``x`` right in the
 image, ``y`` down in the image, ``z`` along its optical axis, *down* toward the mirror. The
 mirror's axis is the optical axis and its rim plane is the image plane seen orthographically:
 pixel ``(u, v)`` looks straight down (``+z``) at the mirror point
@@ -20,7 +20,7 @@ zenith and image +x (body forward) is azimuth ``psi = 0``.
 **Valid pixels** form the annulus ``occlusion_radius_px <= r_px`` (the camera sees itself at the
 centre; default 5 % of the rim's radius in pixels) and ``r <= R`` (the rim): NaN rays elsewhere.
 
-**Polarization** (CONVENTIONS "Catadioptric"; thesis eq. 4.2 to 4.9): the light arriving from
+**Polarization** (docs/conventions.md, "Catadioptric"; thesis eq. 4.2 to 4.9): the light arriving from
 ``d`` is described in the frame ``(s, d x s)`` with ``s = (-sin psi, cos psi, 0)``
 (:meth:`CatadioptricLens.polarization_axes`) the s direction of the reflection, perpendicular to
 the plane of incidence (which holds the axis and the radial direction). The reflection is the
@@ -50,15 +50,15 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.camera.lens import LensModel, _last_axis
-from polnav.camera.spec import CameraSpec
+from polnav.camera._arrays import last_axis, number
+from polnav.camera.lens import LensModel
+from polnav.camera.structured_inverse import StructuredInverse
 from polnav.errors import PolnavError
 from polnav.geometry import unit
 from polnav.optics import fresnel, mueller
-from polnav.optics.mirrors import Mirror, mirror_from_spec
-from polnav.parallel import map_chunks
+from polnav.optics.mirrors import Mirror
 
-__all__ = ["DEFAULT_OCCLUSION_FRACTION", "CatadioptricLens", "StructuredInverse", "catadioptric_lens_from_spec"]
+__all__ = ["DEFAULT_OCCLUSION_FRACTION", "CatadioptricLens"]
 
 #: Default radius of the camera's own reflection, as a fraction of the rim's radius in pixels.
 DEFAULT_OCCLUSION_FRACTION = 0.05
@@ -88,11 +88,15 @@ class CatadioptricLens(LensModel):
         if not isinstance(mirror, Mirror):
             raise PolnavError(f"mirror must be a polnav.optics.mirrors.Mirror, got {type(mirror).__name__}")
         self._mirror = mirror
-        c = np.asarray(centre_px, dtype=np.float64) if _numeric(centre_px) else None
+        try:
+            c = np.asarray(centre_px)
+        except (TypeError, ValueError):
+            c = None
+        c = c.astype(np.float64) if c is not None and c.dtype.kind in "iuf" else None
         if c is None or c.shape != (2,) or not np.all(np.isfinite(c)):
             raise PolnavError(f"centre_px must be two finite pixel coordinates [cx, cy], got {centre_px!r}")
         self._cx, self._cy = float(c[0]), float(c[1])
-        s = _number(pixel_scale_m, "pixel_scale_m")
+        s = number(pixel_scale_m, "pixel_scale_m")
         if not s > 0:
             raise PolnavError(f"pixel_scale_m (metres per pixel on the mirror's rim plane) must be > 0, got {pixel_scale_m!r}")
         self._scale = s
@@ -101,7 +105,7 @@ class CatadioptricLens(LensModel):
         if occlusion_radius_px is None:
             occ = DEFAULT_OCCLUSION_FRACTION * self._rim_px
         else:
-            occ = _number(occlusion_radius_px, "occlusion_radius_px")
+            occ = number(occlusion_radius_px, "occlusion_radius_px")
             if not 0 <= occ < self._rim_px:
                 raise PolnavError(
                     f"occlusion_radius_px must be in [0, {self._rim_px:.6g}) (the rim's radius in pixels, "
@@ -165,7 +169,7 @@ class CatadioptricLens(LensModel):
     def mirror_points(self, uv: ArrayLike) -> NDArray[np.float64]:
         """Pixels ``(..., 2)`` -> mirror-plane points ``(..., 2)`` = ``(x, y)`` metres (camera
         frame), whether or not they lie on the mirror."""
-        uv = _last_axis(uv, 2, "uv")
+        uv = last_axis(uv, 2, "uv")
         return np.stack([(uv[..., 0] - self._cx) * self._scale, (uv[..., 1] - self._cy) * self._scale], axis=-1)
 
     def _unproject(self, uv: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -192,7 +196,7 @@ class CatadioptricLens(LensModel):
         """The mirror normal's zenith angle ``theta`` (= the incidence angle) at which each sky
         direction ``(..., 3)`` (camera frame) is reflected into the camera: half its angle from
         the upward axis; NaN where the mirror does not reach that angle."""
-        d = unit(_last_axis(rays, 3, "rays"))
+        d = unit(last_axis(rays, 3, "rays"))
         theta, _ = _theta_psi(d.reshape(-1, 3))
         theta = np.where(theta <= self._mirror.max_normal_zenith_rad * (1 + 1e-13), theta, np.nan)
         return theta.reshape(d.shape[:-1])
@@ -204,7 +208,7 @@ class CatadioptricLens(LensModel):
         mirror axis and ``d``), the tangential unit vector ``(-sin psi, cos psi, 0)``,
         ``psi = atan2(d_y, d_x)``; perpendicular to ``d``. The incident Stokes are in the frame
         ``(s, d x s)``. NaN for zero or non-finite rays; on the axis ``psi = 0``."""
-        d = _last_axis(rays, 3, "rays")
+        d = last_axis(rays, 3, "rays")
         flat = d.reshape(-1, 3)
         with np.errstate(invalid="ignore"):
             bad = ~np.isfinite(flat).all(-1) | ~(np.einsum("ij,ij->i", flat, flat) > 0)
@@ -273,7 +277,7 @@ class CatadioptricLens(LensModel):
         return good
 
     def _incidence(self, rays: ArrayLike) -> tuple[NDArray, NDArray, tuple[int, ...]]:
-        d = unit(_last_axis(rays, 3, "rays"))
+        d = unit(last_axis(rays, 3, "rays"))
         shape = d.shape[:-1]
         flat = d.reshape(-1, 3)
         theta, psi = _theta_psi(flat)
@@ -281,134 +285,7 @@ class CatadioptricLens(LensModel):
         return theta, psi, shape
 
 
-class StructuredInverse:
-    """The catadioptric calibration ``T^-1`` of samples of shape ``S`` in its structured form
-    (module docstring, "Structure of the calibration"): ``coefficients`` ``(3,) + S`` =
-    ``(A', B', C')`` (planar, contiguous), ``rotation`` ``S`` complex ``w = cos 2g - i sin 2g``,
-    ``well_conditioned`` ``S`` (as :meth:`CatadioptricLens.stokes_transfer_inverse`'s). NaN where
-    the mirror does not show the ray. Arrays are made read-only."""
-
-    __slots__ = ("coefficients", "rotation", "well_conditioned")
-
-    def __init__(self, coefficients: NDArray, rotation: NDArray, well_conditioned: NDArray):
-        coefficients = np.ascontiguousarray(coefficients, dtype=np.float64)
-        rotation = np.ascontiguousarray(rotation, dtype=np.complex128)
-        well_conditioned = np.ascontiguousarray(well_conditioned, dtype=bool)
-        if coefficients.shape != (3,) + rotation.shape or well_conditioned.shape != rotation.shape:
-            raise PolnavError(f"StructuredInverse: coefficients {coefficients.shape} must be (3,) + the shape of "
-                              f"rotation {rotation.shape} and well_conditioned {well_conditioned.shape}")
-        for a in (coefficients, rotation, well_conditioned):
-            a.setflags(write=False)
-        self.coefficients, self.rotation, self.well_conditioned = coefficients, rotation, well_conditioned
-
-    @property
-    def shape(self) -> tuple[int, ...]:
-        return self.rotation.shape
-
-    def matrices(self) -> NDArray[np.float64]:
-        """The equivalent per-sample ``T^-1`` ``S + (3, 3)``, the same numbers as
-        :meth:`CatadioptricLens.stokes_transfer_inverse`'s; a view of a planar ``(3, 3) + S``
-        array (contiguous per coefficient, as :func:`polnav.camera.camera.apply_per_sample` wants)."""
-        a, b, c = self.coefficients
-        co, si = self.rotation.real, -self.rotation.imag
-        T = np.empty((3, 3) + self.shape)
-        T[0, 0], T[0, 1], T[0, 2] = a, b * co, b * si
-        T[1, 0], T[1, 1], T[1, 2] = b, a * co, a * si
-        T[2, 0], T[2, 1], T[2, 2] = b * 0.0, -c * si, c * co
-        return np.moveaxis(T, (0, 1), (-2, -1))
-
-    def apply(self, reflected: ArrayLike, out: NDArray | None = None, chunk: int = 1 << 18) -> NDArray[np.float64]:
-        """Reflected image-frame linear Stokes ``S + (3,)`` -> incident ones ``S + (3,)``: the same
-        as ``apply_per_sample(T^-1, reflected)`` to rounding, on the thread pool (``chunk``
-        samples a task, in cache-sized pieces). ``out`` (optional): a C-contiguous float64 array
-        ``S + (3,)`` for the result; it may be ``reflected`` itself (in place, which saves the
-        page faults of a new 3-plane array), but must not otherwise overlap it. NaN in, NaN out;
-        the result is not masked by :attr:`well_conditioned`."""
-        x = np.asarray(reflected)
-        if x.shape != self.shape + (3,):
-            raise PolnavError(f"reflected Stokes must have shape {self.shape + (3,)}, got {x.shape}")
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        if out is None:
-            out = np.empty(x.shape)
-        elif (not isinstance(out, np.ndarray) or out.shape != x.shape or out.dtype != np.float64
-              or not out.flags.c_contiguous or not out.flags.writeable):
-            raise PolnavError(f"out must be a writeable C-contiguous float64 array of shape {x.shape}")
-        elif (out is not x and np.may_share_memory(out, x)
-              and out.__array_interface__["data"][0] != x.__array_interface__["data"][0]):
-            raise PolnavError("out may be the reflected Stokes array itself, but must not otherwise overlap it")
-        n = self.rotation.size
-        if n:
-            _apply_structured(self.coefficients.reshape(3, n), self.rotation.reshape(n), x.reshape(n, 3),
-                              out.reshape(n, 3), chunk)
-        return out
-
-
-def _apply_structured(k: NDArray, w: NDArray, xf: NDArray, of: NDArray, block: int, chunk: int = 1 << 14) -> None:
-    """``of = T^-1 xf`` row by row, ``(n, 3)`` C-contiguous (``of`` may be ``xf``): blocks of
-    ``block`` rows on the thread pool, each in chunks of ``chunk`` rows that stay in L1/L2
-    (1 complex and 6 real passes over each, no transposes)."""
-    a, b, c = k
-    xc = xf[:, 1:].view(np.complex128)[:, 0]  # t1 + i t2
-    oc = of[:, 1:].view(np.complex128)[:, 0]
-
-    def work(j0: int, j1: int) -> None:
-        t0 = np.empty(min(chunk, j1 - j0))
-        tmp = np.empty_like(t0)
-        for i0 in range(j0, j1, chunk):
-            i1 = min(i0 + chunk, j1)
-            m = i1 - i0
-            x0, p = t0[:m], tmp[:m]
-            o = of[i0:i1]
-            ai, bi = a[i0:i1], b[i0:i1]
-            np.copyto(x0, xf[i0:i1, 0])  # contiguous (faster twice), and before an in-place out overwrites it
-            np.multiply(w[i0:i1], xc[i0:i1], out=oc[i0:i1])  # u1 + i u2, in the s frame
-            o[:, 2] *= c[i0:i1]                               # S2 = C' u2
-            np.multiply(ai, x0, out=o[:, 0])                  # S0 = A' t0 + B' u1
-            np.multiply(bi, o[:, 1], out=p)
-            o[:, 0] += p
-            o[:, 1] *= ai                                     # S1 = B' t0 + A' u1
-            np.multiply(bi, x0, out=p)
-            o[:, 1] += p
-
-    map_chunks(work, len(w), block)
-
-
-def catadioptric_lens_from_spec(spec: CameraSpec) -> CatadioptricLens:
-    """The :class:`CatadioptricLens` of a ``catadioptric`` :class:`~polnav.camera.spec.CameraSpec`
-    (``mirror``, ``index``, ``pixel_scale_m``, ``centre_px`` required; no ``K``, ``D``,
-    ``fov_deg``)."""
-    if spec.model != "catadioptric":
-        raise PolnavError(f'expected a "catadioptric" camera spec, got model {spec.model!r}')
-    missing = [k for k in ("mirror", "index", "pixel_scale_m", "centre_px") if getattr(spec, k) is None]
-    if missing:
-        raise PolnavError("a catadioptric camera spec needs mirror, index, pixel_scale_m and centre_px; "
-                          f"missing: {', '.join(missing)}")
-    extra = [k for k in ("K", "D", "fov_deg") if getattr(spec, k) is not None]
-    if extra:
-        raise PolnavError(f"a catadioptric camera spec has no {', '.join(extra)} (the telecentric camera is "
-                          "described by pixel_scale_m and centre_px, the field of view by the mirror)")
-    return CatadioptricLens(mirror_from_spec(spec.mirror), spec.width, spec.height, spec.centre_px,
-                            spec.pixel_scale_m, index=spec.index, occlusion_radius_px=spec.occlusion_radius_px)
-
-
 def _theta_psi(d: NDArray) -> tuple[NDArray, NDArray]:
     """Unit directions ``(N, 3)`` -> (half their angle from ``-z``, their azimuth ``atan2(y, x)``)."""
     rho = np.hypot(d[:, 0], d[:, 1])
     return 0.5 * np.arctan2(rho, -d[:, 2]), np.arctan2(d[:, 1], d[:, 0])
-
-
-def _numeric(x: object) -> bool:
-    try:
-        a = np.asarray(x)
-    except (TypeError, ValueError):
-        return False
-    return a.dtype.kind in "iuf"
-
-
-def _number(x: object, what: str) -> float:
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
-        raise PolnavError(f"{what} must be a number, got {x!r}")
-    v = float(x)
-    if not math.isfinite(v):
-        raise PolnavError(f"{what} must be finite, got {x!r}")
-    return v

@@ -1,4 +1,4 @@
-"""Polarizer layouts: which polarizer angle each raw pixel sits behind (CONVENTIONS.md,
+"""Polarizer layouts: which polarizer angle each raw pixel sits behind (docs/conventions.md,
 "Polarization in images").
 
 Angles are in radians, measured in the image plane from image +x toward image +y (clockwise as
@@ -11,28 +11,37 @@ image frame and stacked on the last axis ``(..., 3) = (S0, S1, S2)`` with
 * :class:`DofpLayout` -- a division-of-focal-plane 2x2 mosaic (default Sony IMX250MZR
   ``[[90, 45], [135, 0]]`` degrees, rows top to bottom).
 * :class:`StackLayout` -- one image per polarizer angle (e.g. the thesis' 3-CCD camera).
-* :func:`layout_from_spec` -- a layout from a :class:`~polnav.camera.spec.PolarizerSpec`.
+* :class:`PolarizerSpec` -- the camera file's ``polarizer`` block; :func:`layout_from_spec`
+  builds its layout.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.camera.spec import SONY_PATTERN_DEG, PolarizerSpec
 from polnav.errors import PolnavError
 
 __all__ = [
+    "SONY_PATTERN_DEG",
     "DofpLayout",
+    "PolarizerSpec",
     "StackLayout",
     "analyzer_intensity",
     "analyzer_matrix",
     "layout_from_spec",
+    "n_distinct_mod180",
     "principal_transmittances",
 ]
+
+#: Sony IMX250MZR / IMX253MZR pattern, rows top to bottom, degrees.
+SONY_PATTERN_DEG: tuple[tuple[float, float], tuple[float, float]] = ((90.0, 45.0), (135.0, 0.0))
+#: Two polarizer angles closer than this modulo 180 deg are one angle.
+_ANGLE_TOL_DEG = 1e-6
 
 #: Bilinear kernel for one channel of a 2x2 mosaic, zero-filled between its samples.
 _BILINEAR_KERNEL = np.array([[1.0, 2.0, 1.0], [2.0, 4.0, 2.0], [1.0, 2.0, 1.0]]) / 4.0
@@ -251,14 +260,9 @@ class StackLayout:
         if a.ndim != 1 or not np.all(np.isfinite(a)):
             raise PolnavError(f"angles_deg must be a 1-D list of finite angles, got {angles_deg!r}")
         reduced = _reduce(np.deg2rad(a))
-        # Distinct modulo pi, with wrap-around (179.9999999 deg equals 0).
-        d = np.abs(reduced[:, None] - reduced[None, :])
-        same = np.minimum(d, np.pi - d) < 1e-9
-        n_distinct = len({int(np.argmax(row)) for row in same})
-        if n_distinct < 3:
-            raise PolnavError(
-                f"a polarizer stack needs at least 3 distinct angles modulo 180 deg, got {a.tolist()}"
-            )
+        if n_distinct_mod180(a) < 3:
+            raise PolnavError(f"angles_deg must hold at least 3 distinct angles modulo 180 deg (a polarizer "
+                              f"stack), got {a.tolist()}")
         self._angles_deg = _readonly(a)
         self._angles_rad = _readonly(reduced)
 
@@ -306,17 +310,62 @@ class StackLayout:
         return np.stack(imgs, axis=-1)
 
 
+@dataclass(frozen=True)
+class PolarizerSpec:
+    """The camera file's ``polarizer`` block: ``layout`` ``"dofp"`` (one raw mosaic frame, 2x2
+    ``pattern_deg``, rows top to bottom, default :data:`SONY_PATTERN_DEG`; four distinct angles
+    modulo 180 deg) or ``"stack"`` (one image per angle of ``angles_deg``, at least three
+    distinct modulo 180 deg). Angles are degrees from image +x toward image +y; the field the
+    layout does not take is None. Raises PolnavError naming the bad field."""
+
+    layout: str = "dofp"
+    pattern_deg: tuple[tuple[float, float], tuple[float, float]] | None = None
+    angles_deg: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.layout == "dofp":
+            if self.angles_deg is not None:
+                raise PolnavError('polarizer.angles_deg applies to layout "stack" only (a dofp camera has pattern_deg)')
+            p = np.asarray(SONY_PATTERN_DEG if self.pattern_deg is None else self.pattern_deg, dtype=np.float64)
+            _in_block(DofpLayout, p)  # shape and finiteness
+            if n_distinct_mod180(p.ravel()) != 4:
+                raise PolnavError(f"polarizer.pattern_deg must hold 4 distinct angles modulo 180 deg, got {p.tolist()}")
+            object.__setattr__(self, "pattern_deg", (tuple(p[0].tolist()), tuple(p[1].tolist())))
+        elif self.layout == "stack":
+            if self.pattern_deg is not None:
+                raise PolnavError('polarizer.pattern_deg applies to layout "dofp" only (a stack has angles_deg)')
+            if self.angles_deg is None:
+                raise PolnavError('polarizer layout "stack" needs angles_deg')
+            a = _in_block(StackLayout, self.angles_deg).angles_deg
+            object.__setattr__(self, "angles_deg", tuple(a.tolist()))
+        else:
+            raise PolnavError(f'polarizer layout must be "dofp" or "stack", got {self.layout!r}')
+
+
+def _in_block(layout: type, angles: ArrayLike) -> DofpLayout | StackLayout:
+    """``layout(angles)``, its error named as the camera file's ``polarizer`` block field."""
+    try:
+        return layout(angles)
+    except PolnavError as e:
+        raise PolnavError(f"polarizer.{e}") from None
+
+
 def layout_from_spec(spec: PolarizerSpec) -> DofpLayout | StackLayout:
-    """The layout a camera file's ``polarizer`` block describes: ``"dofp"`` ->
-    :class:`DofpLayout` (``pattern_deg``, Sony by default), ``"stack"`` ->
-    :class:`StackLayout` (``angles_deg``, required)."""
+    """The layout a :class:`PolarizerSpec` describes."""
     if spec.layout == "dofp":
-        return DofpLayout(SONY_PATTERN_DEG if spec.pattern_deg is None else spec.pattern_deg)
-    if spec.layout == "stack":
-        if spec.angles_deg is None:
-            raise PolnavError('polarizer layout "stack" needs angles_deg')
-        return StackLayout(spec.angles_deg)
-    raise PolnavError(f'polarizer layout must be "dofp" or "stack", got {spec.layout!r}')
+        return DofpLayout(spec.pattern_deg)
+    return StackLayout(spec.angles_deg)
+
+
+def n_distinct_mod180(angles_deg: ArrayLike) -> int:
+    """Number of distinct angles modulo 180 deg (within 1e-6 deg, with wrap-around)."""
+    a = np.sort(np.mod(np.asarray(angles_deg, dtype=np.float64).ravel(), 180.0))
+    if a.size == 0:
+        return 0
+    n = 1 + int(np.sum(np.diff(a) > _ANGLE_TOL_DEG))
+    if n > 1 and a[0] + 180.0 - a[-1] <= _ANGLE_TOL_DEG:
+        n -= 1
+    return n
 
 
 # -- helpers -------------------------------------------------------------------------------

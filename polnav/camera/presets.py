@@ -1,5 +1,5 @@
-"""Ready-made camera descriptions (:class:`~polnav.camera.spec.CameraSpec`) for simulations,
-tests and examples.
+"""Ready-made camera descriptions (:mod:`polnav.camera.spec`) for simulations, tests and
+examples.
 
 Both presets are a Sony IMX250MZR polarization sensor (2448 x 2048 pixels of 3.45 um, on-chip
 DoFP mosaic in the Sony pattern ``[[90, 45], [135, 0]]`` deg, 8-bit output, black level 0)
@@ -22,19 +22,12 @@ down (``R_body_camera`` = identity).
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
-from polnav.camera.spec import (
-    SONY_PATTERN_DEG,
-    CameraSpec,
-    MirrorSpec,
-    PolarizerSpec,
-    SensorSpec,
-)
+from polnav.camera.polarizer import PolarizerSpec
+from polnav.camera.spec import CatadioptricSpec, FisheyeSpec, PinholeSpec
 from polnav.errors import PolnavError
-from polnav.geometry import R_BODY_CAMERA_UP
+from polnav.optics.mirror_spec import MirrorSpec
 
 __all__ = [
     "IMX250MZR_HEIGHT",
@@ -69,22 +62,25 @@ CATADIOPTRIC_PIXEL_SCALE_M = 4.2e-5
 CATADIOPTRIC_INDEX = 1.44 + 5.23j
 
 
-def default_fisheye_spec(width: int = IMX250MZR_WIDTH, height: int = IMX250MZR_HEIGHT, bit_depth: int = 8) -> CameraSpec:
+def default_fisheye_spec(width: int = IMX250MZR_WIDTH, height: int = IMX250MZR_HEIGHT, bit_depth: int = 8) -> FisheyeSpec:
     """IMX250MZR behind a ~185 deg circular fisheye, looking up (default mounting).
 
     ``width x height`` must be the full 2448 x 2048 frame scaled by one factor (binning /
     decimation, e.g. 1224 x 1024, 612 x 512), even in both directions (DoFP mosaic).
     """
-    return replace(_spec("fisheye", FISHEYE_F_PX, FISHEYE_D, width, height, bit_depth), fov_deg=FISHEYE_FOV_DEG)
+    K = _camera_matrix(FISHEYE_F_PX, width, height)
+    return FisheyeSpec(width, height, K, np.array(FISHEYE_D), fov_deg=FISHEYE_FOV_DEG, bit_depth=bit_depth)
 
 
-def default_pinhole_spec(width: int = IMX250MZR_WIDTH, height: int = IMX250MZR_HEIGHT, bit_depth: int = 8) -> CameraSpec:
+def default_pinhole_spec(width: int = IMX250MZR_WIDTH, height: int = IMX250MZR_HEIGHT, bit_depth: int = 8) -> PinholeSpec:
     """IMX250MZR behind a 4.2 mm lens with a 90 deg horizontal field of view (about 78 deg
     vertical), looking up (default mounting). Sizes as for :func:`default_fisheye_spec`."""
-    return _spec("pinhole", PINHOLE_F_PX, PINHOLE_D, width, height, bit_depth)
+    K = _camera_matrix(PINHOLE_F_PX, width, height)
+    return PinholeSpec(width, height, K, np.array(PINHOLE_D), bit_depth=bit_depth)
 
 
-def _spec(model: str, f_px: float, D: tuple, width: int, height: int, bit_depth: int) -> CameraSpec:
+def _camera_matrix(f_px: float, width: int, height: int) -> np.ndarray:
+    """``K`` of the full-frame optics scaled to ``width x height``, centred."""
     for name, x in (("width", width), ("height", height)):
         if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 2 or x % 2:
             raise PolnavError(f"preset {name} must be a positive even integer (DoFP mosaic), got {x!r}")
@@ -93,28 +89,14 @@ def _spec(model: str, f_px: float, D: tuple, width: int, height: int, bit_depth:
             f"preset size {width}x{height} is not the {IMX250MZR_WIDTH}x{IMX250MZR_HEIGHT} sensor scaled by one "
             "factor (binning keeps the aspect ratio)"
         )
-    if isinstance(bit_depth, bool) or not isinstance(bit_depth, (int, np.integer)) or not 8 <= bit_depth <= 16:
-        raise PolnavError(f"bit_depth must be an integer in 8..16, got {bit_depth!r}")
     s = width / IMX250MZR_WIDTH
     cx = s * (IMX250MZR_WIDTH - 1) / 2 + 0.5 * s - 0.5  # = (width - 1) / 2: centred optics
     cy = s * (IMX250MZR_HEIGHT - 1) / 2 + 0.5 * s - 0.5
-    K = np.array([[s * f_px, 0.0, cx], [0.0, s * f_px, cy], [0.0, 0.0, 1.0]])
-    return CameraSpec(
-        model=model,
-        width=int(width),
-        height=int(height),
-        K=K,
-        D=np.array(D, dtype=np.float64),
-        polarizer=PolarizerSpec(layout="dofp", pattern_deg=SONY_PATTERN_DEG, angles_deg=None),
-        bit_depth=int(bit_depth),
-        black_level=0,
-        R_body_camera=R_BODY_CAMERA_UP.copy(),
-        sensor=SensorSpec(),
-    )
+    return np.array([[s * f_px, 0.0, cx], [0.0, s * f_px, cy], [0.0, 0.0, 1.0]])
 
 
 def default_catadioptric_spec(width: int = 1024, height: int = 1024, bit_depth: int = 8,
-                              angles_deg: tuple[float, ...] = (0.0, 45.0, 90.0)) -> CameraSpec:
+                              angles_deg: tuple[float, ...] = (0.0, 45.0, 90.0)) -> CatadioptricSpec:
     """The thesis' catadioptric sensor: a telecentric polarization camera with one image per
     polarizer angle (``angles_deg``, default 0/45/90 deg as the FD-1665P 3-CCD camera; 0/60/120
     also), ``bit_depth`` bits, looking down (``R_body_camera`` = identity) at a hemispherical
@@ -127,22 +109,12 @@ def default_catadioptric_spec(width: int = 1024, height: int = 1024, bit_depth: 
     for name, x in (("width", width), ("height", height)):
         if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 16:
             raise PolnavError(f"preset {name} must be an integer of at least 16 pixels, got {x!r}")
-    if isinstance(bit_depth, bool) or not isinstance(bit_depth, (int, np.integer)) or not 8 <= bit_depth <= 16:
-        raise PolnavError(f"bit_depth must be an integer in 8..16, got {bit_depth!r}")
     scale = CATADIOPTRIC_PIXEL_SCALE_M * 1024 / min(int(width), int(height))
-    return CameraSpec(
-        model="catadioptric",
-        width=int(width),
-        height=int(height),
-        K=None,
-        D=None,
-        polarizer=PolarizerSpec(layout="stack", pattern_deg=None, angles_deg=tuple(float(a) for a in angles_deg)),
-        bit_depth=int(bit_depth),
-        black_level=0,
-        R_body_camera=np.eye(3),
-        sensor=SensorSpec(),
-        mirror=MirrorSpec(shape="spherical", R_m=CATADIOPTRIC_MIRROR_R_M),
-        index=CATADIOPTRIC_INDEX,
+    return CatadioptricSpec(
+        width, height,
+        mirror=MirrorSpec(shape="spherical", R_m=CATADIOPTRIC_MIRROR_R_M, index=CATADIOPTRIC_INDEX),
         pixel_scale_m=scale,
         centre_px=((width - 1) / 2, (height - 1) / 2),
+        polarizer=PolarizerSpec(layout="stack", angles_deg=tuple(float(a) for a in angles_deg)),
+        bit_depth=bit_depth,
     )

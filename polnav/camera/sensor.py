@@ -17,10 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.camera.spec import CameraSpec, SensorSpec
 from polnav.errors import PolnavError
 
-__all__ = ["GAUSSIAN_SHOT_THRESHOLD_E", "SensorModel", "thesis_gaussian_noise", "thesis_speckle_noise"]
+__all__ = ["GAUSSIAN_SHOT_THRESHOLD_E", "SensorModel", "SensorSpec", "thesis_gaussian_noise", "thesis_speckle_noise"]
 
 #: Above this mean electron count shot noise is drawn from its Gaussian approximation
 #: ``N(lambda, lambda)`` instead of Poisson (relative error of the approximation's skewness
@@ -28,6 +27,33 @@ __all__ = ["GAUSSIAN_SHOT_THRESHOLD_E", "SensorModel", "thesis_gaussian_noise", 
 GAUSSIAN_SHOT_THRESHOLD_E = 1e4
 
 _NOISE_MODES = ("sensor", "none")
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Radiometric sensor parameters used by rendering (the camera file's optional ``sensor``
+    block; the defaults describe a Sony IMX250MZR-class global-shutter sensor). Raises
+    PolnavError naming the bad field."""
+
+    full_well_e: float = 10500.0
+    read_noise_e: float = 2.5
+    extinction_ratio: float = 300.0
+
+    def __post_init__(self) -> None:
+        _check_sensor(self.full_well_e, self.read_noise_e, self.extinction_ratio)
+
+
+def _check_sensor(full_well_e: float, read_noise_e: float, extinction_ratio: float) -> None:
+    for name, x in (("full_well_e", full_well_e), ("read_noise_e", read_noise_e),
+                    ("extinction_ratio", extinction_ratio)):
+        if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+            raise PolnavError(f"{name} must be a number, got {x!r}")
+    if not (np.isfinite(full_well_e) and full_well_e > 0):
+        raise PolnavError(f"full_well_e must be a positive number of electrons (> 0), got {full_well_e!r}")
+    if not (np.isfinite(read_noise_e) and read_noise_e >= 0):
+        raise PolnavError(f"read_noise_e must be >= 0 electrons, got {read_noise_e!r}")
+    if not extinction_ratio > 1:
+        raise PolnavError(f"extinction_ratio must be > 1 (inf for ideal), got {extinction_ratio!r}")
 
 
 @dataclass(frozen=True)
@@ -43,7 +69,7 @@ class SensorModel:
     ``extinction_ratio`` is the polarizer's (the renderer passes it to
     :func:`~polnav.camera.polarizer.analyzer_intensity`, the inverse to
     :func:`~polnav.camera.stokes.stokes_from_intensities`). Defaults: a Sony IMX250MZR-class
-    sensor (:class:`~polnav.camera.spec.SensorSpec`), 8 bits, black level 0.
+    sensor (:class:`SensorSpec`), 8 bits, black level 0.
     """
 
     bit_depth: int = 8
@@ -60,12 +86,7 @@ class SensorModel:
         max_dn = 2 ** int(b) - 1
         if isinstance(bl, bool) or not isinstance(bl, (int, np.integer)) or not 0 <= bl < max_dn:
             raise PolnavError(f"black_level must be an integer in [0, {max_dn}) for {b} bits, got {bl!r}")
-        if not (np.isfinite(self.full_well_e) and self.full_well_e > 0):
-            raise PolnavError(f"full_well_e must be a positive number of electrons, got {self.full_well_e!r}")
-        if not (np.isfinite(self.read_noise_e) and self.read_noise_e >= 0):
-            raise PolnavError(f"read_noise_e must be >= 0 electrons, got {self.read_noise_e!r}")
-        if not self.extinction_ratio > 1:
-            raise PolnavError(f"extinction_ratio must be > 1 (inf for ideal), got {self.extinction_ratio!r}")
+        _check_sensor(self.full_well_e, self.read_noise_e, self.extinction_ratio)
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -78,11 +99,6 @@ class SensorModel:
             read_noise_e=float(spec.read_noise_e),
             extinction_ratio=float(spec.extinction_ratio),
         )
-
-    @classmethod
-    def from_camera_spec(cls, camera: CameraSpec) -> SensorModel:
-        """From a whole :class:`~polnav.camera.spec.CameraSpec`."""
-        return cls.from_spec(camera.sensor, bit_depth=camera.bit_depth, black_level=camera.black_level)
 
     # -- derived numbers ------------------------------------------------------------------
     @property

@@ -1,4 +1,5 @@
-"""Camera description files (CONVENTIONS.md, "Camera description file") <-> :class:`CameraSpec`.
+"""Camera description files (docs/conventions.md, "Camera description file") <-> the typed
+camera specs of :mod:`polnav.camera.spec`, and :func:`read_camera` to a ready :class:`Camera`.
 
 A JSON object (or a TOML table when the file name ends in ``.toml``) with the keys
 
@@ -26,7 +27,7 @@ key                     required  meaning
                                   the distortion model is invertible
 ``sensor``              no        polnav extension: ``{"full_well_e": > 0, "read_noise_e": >= 0,
                                   "extinction_ratio": > 1}``, each optional, defaults as in
-                                  :class:`~polnav.camera.spec.SensorSpec`
+                                  :class:`~polnav.camera.sensor.SensorSpec`
 ======================  ========  ===============================================================
 
 (``lens``: required for ``fisheye`` and ``pinhole``.) A ``catadioptric`` camera
@@ -55,7 +56,8 @@ key                        required  meaning
 
 Unknown keys at any level are an error. Every problem is a :class:`PolnavError` whose message
 starts with the file name (or the ``source`` given to :func:`parse_camera`) and says what was
-wrong. Angles are degrees in files and stay degrees in the spec.
+wrong. Angles are degrees in files and stay degrees in the spec. This module checks the file's
+structure (keys, types, shapes); each spec checks its values.
 """
 
 from __future__ import annotations
@@ -70,18 +72,14 @@ from typing import Any
 
 import numpy as np
 
-from polnav.camera.spec import (
-    MIRROR_SHAPES,
-    SONY_PATTERN_DEG,
-    CameraSpec,
-    MirrorSpec,
-    PolarizerSpec,
-    SensorSpec,
-)
+from polnav.camera.camera import Camera
+from polnav.camera.polarizer import SONY_PATTERN_DEG, PolarizerSpec
+from polnav.camera.sensor import SensorSpec
+from polnav.camera.spec import CameraSpec, CatadioptricSpec, FisheyeSpec, PinholeSpec
 from polnav.errors import PolnavError
-from polnav.geometry import R_BODY_CAMERA_UP, check_rotation
+from polnav.optics.mirror_spec import MIRROR_PARAMETERS, MIRROR_SHAPES, MirrorSpec
 
-__all__ = ["camera_to_dict", "load_camera", "parse_camera", "save_camera"]
+__all__ = ["camera_to_dict", "parse_camera", "read_camera", "read_camera_spec", "write_camera"]
 
 _COMMON_KEYS = ("model", "width", "height", "polarizer", "bit_depth", "black_level", "R_body_camera", "sensor")
 _LENS_KEYS = ("K", "D", "fov_deg")
@@ -89,15 +87,19 @@ _CATADIOPTRIC_KEYS = ("mirror", "index", "pixel_scale_m", "centre_px", "occlusio
 _TOP_KEYS = _COMMON_KEYS[:3] + _LENS_KEYS[:2] + _COMMON_KEYS[3:] + _LENS_KEYS[2:] + _CATADIOPTRIC_KEYS
 _REQUIRED = ("model", "width", "height", "K", "D", "polarizer")
 _REQUIRED_CATADIOPTRIC = ("model", "width", "height", "mirror", "index", "pixel_scale_m", "centre_px", "polarizer")
-_MIRROR_PARAMS = ("R_m", "h_m", "e", "tmax_deg", "rim_m")
 _POLARIZER_KEYS = {"dofp": ("layout", "pattern_deg"), "stack": ("layout", "angles_deg")}
 _SENSOR_KEYS = ("full_well_e", "read_noise_e", "extinction_ratio")
-_MODELS = ("fisheye", "pinhole", "catadioptric")
-_D_LENGTHS = {"fisheye": (4,), "pinhole": (0, 4, 5)}
-_ANGLE_TOL_DEG = 1e-6
+_SPECS: dict[str, type[CameraSpec]] = {"fisheye": FisheyeSpec, "pinhole": PinholeSpec, "catadioptric": CatadioptricSpec}
+_MODELS = tuple(_SPECS)
 
 
-def load_camera(path: str | os.PathLike) -> CameraSpec:
+def read_camera(path: str | os.PathLike) -> Camera:
+    """The :class:`~polnav.camera.camera.Camera` a camera description file describes
+    (:func:`read_camera_spec`)."""
+    return Camera(read_camera_spec(path))
+
+
+def read_camera_spec(path: str | os.PathLike) -> CameraSpec:
     """Read and validate a camera description file: TOML if the name ends in ``.toml``, JSON
     otherwise. Raises :class:`PolnavError` (message starting with the path) for an unreadable
     file, invalid JSON/TOML, or any invalid content."""
@@ -119,9 +121,9 @@ def load_camera(path: str | os.PathLike) -> CameraSpec:
 
 
 def parse_camera(mapping: Mapping[str, Any], source: str = "<dict>") -> CameraSpec:
-    """Validate a camera description (the parsed file, a plain mapping) and build its
-    :class:`CameraSpec`. ``source`` starts every error message. Array fields of the result are
-    float64 and read-only."""
+    """Validate a camera description (the parsed file, a plain mapping) and build its typed
+    spec (:class:`~polnav.camera.spec.FisheyeSpec`, :class:`~polnav.camera.spec.PinholeSpec` or
+    :class:`~polnav.camera.spec.CatadioptricSpec`). ``source`` starts every error message."""
     p = _Parser(source)
     m = p.mapping(mapping, "", "camera description")
     p.keys(m, _TOP_KEYS, "")
@@ -141,120 +143,41 @@ def parse_camera(mapping: Mapping[str, Any], source: str = "<dict>") -> CameraSp
         if k not in m:
             raise p.error(f"missing required key {k!r} (required for model {model!r}: {', '.join(required)})")
 
-    width = p.integer(m["width"], "width", lo=1)
-    height = p.integer(m["height"], "height", lo=1)
-    if cata:
-        return _parse_catadioptric(p, m, width, height)
-    K = p.camera_matrix(m["K"], width, height)
-    D = p.array(m["D"], "D", None)
-    if D.ndim != 1 or D.size not in _D_LENGTHS[model]:
-        n = " or ".join(str(x) for x in _D_LENGTHS[model])
-        shape = f"{D.size} numbers" if D.ndim == 1 else f"shape {D.shape}"
-        raise p.error(f"D must be a list of {n} numbers for model {model!r}, got {shape}")
-
-    polarizer, bit_depth, black_level, R, sensor = _parse_common(p, m, width, height, R_BODY_CAMERA_UP)
-    fov_deg = None
-    if "fov_deg" in m:
-        fov_deg = p.number(m["fov_deg"], "fov_deg")
-        if not 0 < fov_deg < 360:
-            raise p.error(f"fov_deg must be in (0, 360) degrees, got {fov_deg}")
-        if model == "pinhole" and fov_deg >= 180:
-            raise p.error(f"fov_deg must be below 180 degrees for a pinhole lens, got {fov_deg}")
-    return CameraSpec(
-        model=model,
-        width=width,
-        height=height,
-        K=_readonly(K),
-        D=_readonly(D),
-        polarizer=polarizer,
-        bit_depth=bit_depth,
-        black_level=black_level,
-        R_body_camera=_readonly(R),
-        sensor=sensor,
-        fov_deg=fov_deg,
-    )
-
-
-def _parse_common(p: _Parser, m: Mapping[str, Any], width: int, height: int, R_default: np.ndarray):
-    """``(polarizer, bit_depth, black_level, R_body_camera, sensor)``: the keys every model has."""
-    polarizer = p.polarizer(m["polarizer"])
-    if polarizer.layout == "dofp":
-        for name, x in (("width", width), ("height", height)):
-            if x % 2:
-                raise p.error(f"{name} must be even for a dofp polarizer (2x2 mosaic cells), got {x}")
-
-    bit_depth = p.integer(m.get("bit_depth", 8), "bit_depth", lo=8, hi=16)
-    top = 2**bit_depth - 1
-    black_level = p.integer(m.get("black_level", 0), "black_level")
-    if not 0 <= black_level < top:
-        raise p.error(f"black_level must be in [0, {top}) for bit_depth {bit_depth}, got {black_level}")
-
+    common: dict[str, Any] = {
+        "width": p.integer(m["width"], "width"),
+        "height": p.integer(m["height"], "height"),
+        "polarizer": p.polarizer(m["polarizer"]),
+        "bit_depth": p.integer(m.get("bit_depth", 8), "bit_depth"),
+        "black_level": p.integer(m.get("black_level", 0), "black_level"),
+    }
     if "R_body_camera" in m:
-        R = p.array(m["R_body_camera"], "R_body_camera", (3, 3))
-        try:
-            check_rotation(R, "R_body_camera")
-        except PolnavError as e:
-            raise p.error(str(e)) from None
+        common["R_body_camera"] = p.array(m["R_body_camera"], "R_body_camera", (3, 3))
+    if "sensor" in m:
+        common["sensor"] = p.sensor(m["sensor"])
+    if cata:
+        idx = p.array(m["index"], "index", None)
+        if idx.shape != (2,):
+            raise p.error(f"index must be the complex refractive index [n, k] (two numbers), got shape {idx.shape}")
+        if not (idx[0] > 0 and idx[1] >= 0):
+            raise p.error(f"index [n, k] must have n > 0 and k >= 0 (k > 0 absorbing: a metal), got {idx.tolist()}")
+        c = p.array(m["centre_px"], "centre_px", None)
+        if c.shape != (2,):
+            raise p.error(f"centre_px must be [cx, cy] (two numbers), got shape {c.shape}")
+        own_fields = {
+            "mirror": p.mirror(m["mirror"], complex(float(idx[0]), float(idx[1]))),
+            "pixel_scale_m": p.number(m["pixel_scale_m"], "pixel_scale_m"),
+            "centre_px": (float(c[0]), float(c[1])),
+        }
+        if "occlusion_radius_px" in m:
+            own_fields["occlusion_radius_px"] = p.number(m["occlusion_radius_px"], "occlusion_radius_px")
     else:
-        R = np.array(R_default, dtype=np.float64)
-
-    sensor = p.sensor(m["sensor"]) if "sensor" in m else SensorSpec()
-    return polarizer, bit_depth, black_level, R, sensor
-
-
-def _parse_catadioptric(p: _Parser, m: Mapping[str, Any], width: int, height: int) -> CameraSpec:
-    from polnav.camera.catadioptric import DEFAULT_OCCLUSION_FRACTION
-    from polnav.optics.mirrors import mirror_from_spec
-
-    mirror = p.mirror(m["mirror"])
+        own_fields = {"K": p.array(m["K"], "K", (3, 3)), "D": p.array(m["D"], "D", None)}
+        if "fov_deg" in m:
+            own_fields["fov_deg"] = p.number(m["fov_deg"], "fov_deg")
     try:
-        built = mirror_from_spec(mirror)
+        return _SPECS[model](**common, **own_fields)
     except PolnavError as e:
-        raise p.error(f"mirror: {e}") from None
-
-    idx = p.array(m["index"], "index", None)
-    if idx.shape != (2,):
-        raise p.error(f"index must be the complex refractive index [n, k] (two numbers), got shape {idx.shape}")
-    if not (idx[0] > 0 and idx[1] >= 0):
-        raise p.error(f"index [n, k] must have n > 0 and k >= 0 (k > 0 absorbing: a metal), got {idx.tolist()}")
-    index = complex(float(idx[0]), float(idx[1]))
-
-    scale = p.number(m["pixel_scale_m"], "pixel_scale_m")
-    if not scale > 0:
-        raise p.error(f"pixel_scale_m (metres on the mirror's rim plane per pixel) must be > 0, got {scale}")
-    c = p.array(m["centre_px"], "centre_px", None)
-    if c.shape != (2,):
-        raise p.error(f"centre_px must be [cx, cy] (two numbers), got shape {c.shape}")
-    cx, cy = float(c[0]), float(c[1])
-    if not (-0.5 <= cx <= width - 0.5 and -0.5 <= cy <= height - 0.5):
-        raise p.error(f"centre_px ({cx}, {cy}) lies outside the {width}x{height} image")
-    rim_px = built.rim_radius_m / scale
-    occ = None
-    if "occlusion_radius_px" in m:
-        occ = p.number(m["occlusion_radius_px"], "occlusion_radius_px")
-        if not 0 <= occ < rim_px:
-            raise p.error(f"occlusion_radius_px must be in [0, {rim_px:.6g}) (the rim's radius in pixels, "
-                          f"R / pixel_scale_m; default {DEFAULT_OCCLUSION_FRACTION:g} of it), got {occ}")
-
-    polarizer, bit_depth, black_level, R, sensor = _parse_common(p, m, width, height, np.eye(3))
-    return CameraSpec(
-        model="catadioptric",
-        width=width,
-        height=height,
-        K=None,
-        D=None,
-        polarizer=polarizer,
-        bit_depth=bit_depth,
-        black_level=black_level,
-        R_body_camera=_readonly(R),
-        sensor=sensor,
-        fov_deg=None,
-        mirror=mirror,
-        index=index,
-        pixel_scale_m=scale,
-        centre_px=(cx, cy),
-        occlusion_radius_px=occ,
-    )
+        raise p.error(str(e)) from None
 
 
 def camera_to_dict(spec: CameraSpec) -> dict[str, Any]:
@@ -271,13 +194,13 @@ def camera_to_dict(spec: CameraSpec) -> dict[str, Any]:
         "width": int(spec.width),
         "height": int(spec.height),
     }
-    if spec.model == "catadioptric":
+    if isinstance(spec, CatadioptricSpec):
         mirror = spec.mirror
         mdict: dict[str, Any] = {"shape": mirror.shape}
-        for k in _MIRROR_PARAMS:
+        for k in MIRROR_PARAMETERS:
             if getattr(mirror, k) is not None:
                 mdict[k] = float(getattr(mirror, k))
-        index = complex(spec.index)
+        index = complex(mirror.index)
         out.update({
             "mirror": mdict,
             "index": [float(index.real), float(index.imag)],
@@ -299,14 +222,18 @@ def camera_to_dict(spec: CameraSpec) -> dict[str, Any]:
             "extinction_ratio": float(spec.sensor.extinction_ratio),
         },
     })
-    if spec.fov_deg is not None:
+    if getattr(spec, "fov_deg", None) is not None:
         out["fov_deg"] = float(spec.fov_deg)
     return out
 
 
-def save_camera(spec: CameraSpec, path: str | os.PathLike) -> None:
-    """Validate ``spec`` and write it as a JSON camera description file (one key a line)."""
+def write_camera(camera: Camera | CameraSpec, path: str | os.PathLike) -> None:
+    """Write a camera (or its spec) as a JSON camera description file (one key a line) that
+    :func:`read_camera` reads back to an equal spec."""
     source = str(path)
+    spec = camera.spec if isinstance(camera, Camera) else camera
+    if not isinstance(spec, CameraSpec):
+        raise PolnavError(f"{source}: write_camera takes a Camera or a camera spec, got {type(camera).__name__}")
     data = camera_to_dict(spec)
     parse_camera(data, source=source)  # refuse to write a file we would not read back
     body = ",\n".join(f"  {json.dumps(k)}: {json.dumps(v)}" for k, v in data.items())
@@ -410,22 +337,6 @@ class _Parser:
             return items
         raise self.error(f"{key} must be a list of numbers, found {_kind(x)} {x!r}")
 
-    def camera_matrix(self, x: Any, width: int, height: int) -> np.ndarray:
-        K = self.array(x, "K", (3, 3))
-        if K[1, 0] != 0 or not np.array_equal(K[2], [0.0, 0.0, 1.0]):
-            raise self.error(f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], got {K.tolist()}")
-        if K[0, 1] != 0:
-            raise self.error(f"K[0][1] (skew) must be 0, got {K[0, 1]!r}: skew is not supported")
-        if not (K[0, 0] > 0 and K[1, 1] > 0):
-            raise self.error(f"K focal lengths fx = K[0][0], fy = K[1][1] must be positive, got {K[0, 0]}, {K[1, 1]}")
-        cx, cy = K[0, 2], K[1, 2]
-        if not (-0.5 <= cx <= width - 0.5 and -0.5 <= cy <= height - 0.5):
-            raise self.error(
-                f"K principal point (cx, cy) = ({cx}, {cy}) lies outside the {width}x{height} image "
-                "(is K in the pixel units of the raw frame as stored?)"
-            )
-        return K
-
     def polarizer(self, x: Any) -> PolarizerSpec:
         m = self.mapping(x, "polarizer", "polarizer")
         if "layout" not in m:
@@ -436,19 +347,15 @@ class _Parser:
         self.keys(m, _POLARIZER_KEYS[layout], "polarizer", note=f' for layout "{layout}"')
         if layout == "dofp":
             p = self.array(m.get("pattern_deg", SONY_PATTERN_DEG), "polarizer.pattern_deg", (2, 2))
-            if _n_distinct_mod180(p.ravel()) != 4:
-                raise self.error(f"polarizer.pattern_deg must hold 4 distinct angles modulo 180 deg, got {p.tolist()}")
-            return PolarizerSpec(layout="dofp", pattern_deg=(tuple(p[0].tolist()), tuple(p[1].tolist())), angles_deg=None)
+            return self.build(PolarizerSpec, "dofp", pattern_deg=(tuple(p[0].tolist()), tuple(p[1].tolist())))
         if "angles_deg" not in m:
             raise self.error('missing required key "polarizer.angles_deg" for layout "stack"')
         a = self.array(m["angles_deg"], "polarizer.angles_deg", None)
         if a.ndim != 1:
             raise self.error(f"polarizer.angles_deg must be a flat list of angles, got shape {a.shape}")
-        if _n_distinct_mod180(a) < 3:
-            raise self.error(f"polarizer.angles_deg must hold at least 3 distinct angles modulo 180 deg, got {a.tolist()}")
-        return PolarizerSpec(layout="stack", pattern_deg=None, angles_deg=tuple(a.tolist()))
+        return self.build(PolarizerSpec, "stack", angles_deg=tuple(a.tolist()))
 
-    def mirror(self, x: Any) -> MirrorSpec:
+    def mirror(self, x: Any, index: complex) -> MirrorSpec:
         m = self.mapping(x, "mirror", "mirror")
         if "shape" not in m:
             raise self.error(f'missing required key "mirror.shape" (one of {", ".join(MIRROR_SHAPES)})')
@@ -463,39 +370,29 @@ class _Parser:
                 raise self.error(f"missing required key 'mirror.{k}' for a {shape} mirror "
                                  f"(its keys: {', '.join(allowed)})")
         values = {k: self.number(m[k], f"mirror.{k}") for k in allowed[1:] if k in m}
-        return MirrorSpec(shape=shape, **values)
+        return self.build(MirrorSpec, shape, index=index, **values)
 
     def sensor(self, x: Any) -> SensorSpec:
         m = self.mapping(x, "sensor", "sensor")
         self.keys(m, _SENSOR_KEYS, "sensor")
-        d = SensorSpec()
-        fw = self.number(m.get("full_well_e", d.full_well_e), "sensor.full_well_e")
-        rn = self.number(m.get("read_noise_e", d.read_noise_e), "sensor.read_noise_e")
-        er = self.number(m.get("extinction_ratio", d.extinction_ratio), "sensor.extinction_ratio")
-        if not fw > 0:
-            raise self.error(f"sensor.full_well_e must be > 0 electrons, got {fw}")
-        if not rn >= 0:
-            raise self.error(f"sensor.read_noise_e must be >= 0 electrons, got {rn}")
-        if not er > 1:
-            raise self.error(f"sensor.extinction_ratio must be > 1, got {er}")
-        return SensorSpec(full_well_e=fw, read_noise_e=rn, extinction_ratio=er)
+        values = {k: self.number(m[k], f"sensor.{k}") for k in _SENSOR_KEYS if k in m}
+        try:
+            return SensorSpec(**values)
+        except PolnavError as e:
+            raise self.error(f"sensor.{e}") from None
+
+    def build(self, cls: type, *args: Any, **kwargs: Any) -> Any:
+        """``cls(*args, **kwargs)``, its PolnavError prefixed with the source."""
+        try:
+            return cls(*args, **kwargs)
+        except PolnavError as e:
+            raise self.error(str(e)) from None
 
 
 def _depth_shape(v: Any) -> Any:
     if isinstance(v, list):
         return (len(v),) + (_depth_shape(v[0]) if v else ())
     return ()
-
-
-def _n_distinct_mod180(angles_deg: np.ndarray) -> int:
-    """Number of distinct angles modulo 180 deg (within 1e-6 deg, with wrap-around)."""
-    a = np.sort(np.mod(angles_deg, 180.0))
-    if a.size == 0:
-        return 0
-    n = 1 + int(np.sum(np.diff(a) > _ANGLE_TOL_DEG))
-    if n > 1 and a[0] + 180.0 - a[-1] <= _ANGLE_TOL_DEG:
-        n -= 1
-    return n
 
 
 def _kind(x: Any) -> str:
@@ -517,8 +414,3 @@ def _kind(x: Any) -> str:
 def _plain(x: Any) -> Any:
     """numpy arrays and tuples -> nested lists of Python floats."""
     return np.asarray(x, dtype=np.float64).tolist()
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a.flags.writeable = False
-    return a

@@ -1,4 +1,4 @@
-"""Raw frame files: PNG or TIFF, single channel, 8 or 16 bit (CONVENTIONS.md).
+"""Raw frame files: PNG or TIFF, single channel, 8 or 16 bit (docs/conventions.md).
 
 Pixel values are the camera's digital numbers at its bit depth, LSB-aligned: a 12-bit camera
 stores 0..4095 in a 16-bit file. A stack camera stores one file per polarizer angle, named
@@ -7,6 +7,7 @@ stores 0..4095 in a 16-bit file. A stack camera stores one file per polarizer an
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import cv2
@@ -14,6 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
+
+__all__ = ["FRAME_SUFFIXES", "read_frame", "stack_paths", "write_frame"]
 
 FRAME_SUFFIXES = (".png", ".tif", ".tiff")
 
@@ -23,7 +26,7 @@ def _check_suffix(path: Path) -> None:
         raise PolnavError(f"{path}: frames are PNG or TIFF ({', '.join(FRAME_SUFFIXES)}), not {path.suffix!r}")
 
 
-def stack_paths(path: str | Path, angles_deg) -> list[Path]:
+def stack_paths(path: str | Path, angles_deg: Iterable[float]) -> list[Path]:
     """One file name per polarizer angle: ``sky.png`` -> ``sky_0deg.png``, ``sky_45deg.png``..."""
     p = Path(path)
     return [p.with_name(f"{p.stem}_{float(a):g}deg{p.suffix}") for a in angles_deg]

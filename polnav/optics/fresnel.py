@@ -50,6 +50,7 @@ __all__ = [
     "brewster_angle",
     "check_incidence",
     "check_index",
+    "check_real",
     "fresnel_coefficients",
     "fresnel_reflectance",
     "principal_angle",
@@ -76,6 +77,14 @@ def check_index(n_complex: ArrayLike) -> NDArray[np.complex128]:
             f"(n + ik, k >= 0 absorbing), got {n_complex!r}"
         )
     return n
+
+
+def check_real(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``x`` as a float64 array; raises PolnavError naming ``name`` unless it is real."""
+    a = np.asarray(x)
+    if a.dtype.kind not in "biuf":
+        raise PolnavError(f"{name} must be real, got {x!r}")
+    return a.astype(np.float64)
 
 
 def check_incidence(incidence_rad: ArrayLike) -> NDArray[np.float64]:

@@ -19,7 +19,7 @@ that point, ``2 theta`` from the upward axis ``-z`` at azimuth ``psi``
 * :class:`SphericalMirror` -- a cap of a sphere (the thesis': a hemisphere).
 * :class:`ParabolicMirror` -- ``f = h (1 - r^2 / R^2)``.
 * :class:`HyperbolicMirror` -- one sheet of a hyperboloid of eccentricity ``e``.
-* :func:`mirror_from_spec` -- the mirror a :class:`~polnav.camera.spec.MirrorSpec` describes.
+* :func:`mirror_from_spec` -- the mirror a :class:`~polnav.optics.mirror_spec.MirrorSpec` describes.
 
 For all four, ``theta(r)`` increases strictly on ``[0, R]`` (the surfaces are convex), so
 :meth:`Mirror.radius_of_normal_zenith` inverts it in closed form. Everything is vectorized;
@@ -34,11 +34,11 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.camera.spec import MIRROR_SHAPES, MirrorSpec
 from polnav.errors import PolnavError
+from polnav.optics.fresnel import ALUMINIUM_INDEX
+from polnav.optics.mirror_spec import MIRROR_PARAMETERS, MirrorSpec
 
 __all__ = [
-    "MIRROR_SHAPES",
     "HyperbolicMirror",
     "Mirror",
     "ParabolicMirror",
@@ -75,8 +75,9 @@ class Mirror(ABC):
         return 2.0 * self.max_normal_zenith_rad
 
     @abstractmethod
-    def to_spec(self) -> MirrorSpec:
-        """The :class:`~polnav.camera.spec.MirrorSpec` of this mirror (angles in degrees)."""
+    def to_spec(self, index: complex = ALUMINIUM_INDEX) -> MirrorSpec:
+        """The :class:`~polnav.optics.mirror_spec.MirrorSpec` of this mirror (angles in degrees)
+        with a surface of complex refractive index ``index``."""
 
     def __eq__(self, other: object) -> bool:
         if other.__class__ is not self.__class__:
@@ -88,8 +89,7 @@ class Mirror(ABC):
 
     def __repr__(self) -> str:
         s = self.to_spec()
-        params = ", ".join(f"{k}={getattr(s, k)!r}" for k in ("R_m", "h_m", "e", "tmax_deg", "rim_m")
-                           if getattr(s, k) is not None)
+        params = ", ".join(f"{k}={getattr(s, k)!r}" for k in MIRROR_PARAMETERS if getattr(s, k) is not None)
         return f"{type(self).__name__}({params})"
 
     # -- profile -------------------------------------------------------------------------
@@ -203,8 +203,8 @@ class UniformMirror(Mirror):
         """The normal zenith angle at the rim (radians)."""
         return self._tmax
 
-    def to_spec(self) -> MirrorSpec:
-        return MirrorSpec(shape="uniform", R_m=self._R, tmax_deg=math.degrees(self._tmax))
+    def to_spec(self, index: complex = ALUMINIUM_INDEX) -> MirrorSpec:
+        return MirrorSpec(shape="uniform", R_m=self._R, tmax_deg=math.degrees(self._tmax), index=index)
 
     def _f(self, r):
         return (np.log(np.cos(self._k * r)) - math.log(math.cos(self._tmax))) / self._k
@@ -248,8 +248,8 @@ class SphericalMirror(Mirror):
         """Radius of the sphere (metres)."""
         return self._Rs
 
-    def to_spec(self) -> MirrorSpec:
-        return MirrorSpec(shape="spherical", R_m=self._Rs, rim_m=None if self._hemisphere else self._R)
+    def to_spec(self, index: complex = ALUMINIUM_INDEX) -> MirrorSpec:
+        return MirrorSpec(shape="spherical", R_m=self._Rs, rim_m=None if self._hemisphere else self._R, index=index)
 
     def _f(self, r):
         return np.sqrt(np.maximum((self._Rs - r) * (self._Rs + r), 0.0)) - self._f_rim
@@ -278,8 +278,8 @@ class ParabolicMirror(Mirror):
     def apex_height_m(self) -> float:
         return self._h
 
-    def to_spec(self) -> MirrorSpec:
-        return MirrorSpec(shape="parabolic", R_m=self._R, h_m=self._h)
+    def to_spec(self, index: complex = ALUMINIUM_INDEX) -> MirrorSpec:
+        return MirrorSpec(shape="parabolic", R_m=self._R, h_m=self._h, index=index)
 
     def _f(self, r):
         return self._h * (1.0 - (r / self._R) ** 2)
@@ -335,8 +335,8 @@ class HyperbolicMirror(Mirror):
         """``a`` (metres), > 0."""
         return self._a
 
-    def to_spec(self) -> MirrorSpec:
-        return MirrorSpec(shape="hyperbolic", R_m=self._R, h_m=self._h, e=self._e)
+    def to_spec(self, index: complex = ALUMINIUM_INDEX) -> MirrorSpec:
+        return MirrorSpec(shape="hyperbolic", R_m=self._R, h_m=self._h, e=self._e, index=index)
 
     def _f(self, r):
         a, c = self._a, self._cc
@@ -359,23 +359,12 @@ class HyperbolicMirror(Mirror):
 
 
 def mirror_from_spec(spec: MirrorSpec) -> Mirror:
-    """The mirror a :class:`~polnav.camera.spec.MirrorSpec` describes. Each shape takes exactly
-    its own parameters (others must be None): ``spherical`` ``R_m`` (and optionally ``rim_m``),
-    ``uniform`` ``R_m, tmax_deg``, ``parabolic`` ``R_m, h_m``, ``hyperbolic`` ``R_m, h_m, e``."""
+    """The mirror surface a :class:`~polnav.optics.mirror_spec.MirrorSpec` describes (its
+    ``index`` belongs to the reflection, :mod:`polnav.optics.mueller`); raises PolnavError for
+    parameter values the shape cannot take."""
     if not isinstance(spec, MirrorSpec):
         raise PolnavError(f"expected a MirrorSpec, got {type(spec).__name__}")
     shape = spec.shape
-    if shape not in MIRROR_SHAPES:
-        raise PolnavError(f"mirror shape must be one of {', '.join(MIRROR_SHAPES)}, got {shape!r}")
-    need = MIRROR_SHAPES[shape]
-    given = {k: getattr(spec, k) for k in ("R_m", "h_m", "e", "tmax_deg", "rim_m")}
-    for k, v in given.items():
-        if k in need["required"] and v is None:
-            raise PolnavError(f"a {shape} mirror needs the parameter {k} (its parameters: "
-                              f"{', '.join(need['required'] + need['optional'])})")
-        if k not in need["required"] + need["optional"] and v is not None:
-            raise PolnavError(f"{k} is not a parameter of a {shape} mirror (its parameters: "
-                              f"{', '.join(need['required'] + need['optional'])})")
     if shape == "spherical":
         return SphericalMirror(spec.R_m, spec.rim_m)
     if shape == "uniform":

@@ -26,10 +26,9 @@ of ``y = -p`` cancels between the two beams), giving :func:`specular_reflection`
 reflected y axes are opposite: the physical E-vector line is kept while ``S2`` changes sign
 (``M[2, 2] = -R``).
 
-Issue 3 places the thesis' partial polarizer, retarder, specular reflection and rotation
-matrices in its eq. 4.2 to 4.7 and the reflected Stokes vector in eq. 4.8/4.9, the reflectances
-and retardance in eq. 4.12/4.13 and the calibration in section 4.2.2; the functions below
-cite those ranges (the numbering of each single matrix was not checked against the thesis text).
+The thesis' partial polarizer, retarder, specular reflection and rotation matrices are its
+eq. 4.2 to 4.7, the reflected Stokes vector eq. 4.8/4.9, the reflectances and retardance
+eq. 4.12/4.13, the calibration its section 4.2.2.
 
 **Per-pixel use.** :func:`linear_transfer`, :func:`linear_transfer_inverse`,
 :func:`incident_from_reflected` and :func:`reflected_stokes` are closed forms that broadcast over
@@ -43,7 +42,6 @@ not matter, nor, at normal incidence, its choice, as long as the same 3D axis se
 
 from __future__ import annotations
 
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,26 +49,22 @@ from numpy.typing import ArrayLike, NDArray
 from polnav.errors import PolnavError
 from polnav.optics.fresnel import (
     _coefficients,
-    _w,
     check_incidence,
     check_index,
-    fresnel_reflectance,
+    check_real,
 )
 
 __all__ = [
     "MAX_INCIDENCE_RAD",
     "MIN_ABS_COS_DELTA",
-    "incidence_from_unpolarized_dop",
     "incident_from_reflected",
     "linear_transfer",
     "linear_transfer_inverse",
-    "max_unpolarized_dop",
     "partial_polarizer",
     "reflected_stokes",
     "retarder",
     "rotator",
     "specular_reflection",
-    "unpolarized_reflection_dop",
 ]
 
 #: Default of ``min_abs_cos_delta`` in :func:`incident_from_reflected`: S2 is recovered as
@@ -83,19 +77,9 @@ MIN_ABS_COS_DELTA = 0.1
 #: Stokes error, and the mirror's rim rays are the least reliable.
 MAX_INCIDENCE_RAD = float(np.deg2rad(85.0))
 
-_DOP_SLACK = 1e-12  # a DoP this far outside the branch's range is rounding
-_TABLE_SIZE = 16385  # incidence_from_unpolarized_dop: its linear interpolation is good to ~5e-9 rad
-_NEWTON_STEPS = 1  # ... and one Newton step squares that error
 
 
 # -- small helpers ---------------------------------------------------------------------------
-def _real(x: ArrayLike, name: str) -> NDArray[np.float64]:
-    a = np.asarray(x)
-    if a.dtype.kind not in "biuf":
-        raise PolnavError(f"{name} must be real, got {x!r}")
-    return a.astype(np.float64)
-
-
 def _shape(*arrays: NDArray | tuple[int, ...], what: str) -> tuple[int, ...]:
     """Broadcast shape of arrays (or shapes); PolnavError naming ``what`` if there is none."""
     shapes = [a if isinstance(a, tuple) else a.shape for a in arrays]
@@ -110,7 +94,7 @@ def _matrix(shape: tuple[int, ...], size: int) -> NDArray[np.float64]:
 
 
 def _stokes4(stokes: ArrayLike) -> NDArray[np.float64]:
-    s = _real(stokes, "stokes_in")
+    s = check_real(stokes, "stokes_in")
     if s.ndim < 1 or s.shape[-1] not in (3, 4):
         raise PolnavError(f"stokes_in must have shape (..., 3) or (..., 4), got {s.shape}")
     if s.shape[-1] == 3:
@@ -131,8 +115,8 @@ def _reflection_terms(n: NDArray, t: NDArray) -> tuple[NDArray, NDArray, NDArray
 def _geometry(incidence_rad, n_complex, s_angle_in_rad, s_angle_out_rad):
     t = check_incidence(incidence_rad)
     n = check_index(n_complex)
-    a = _real(s_angle_in_rad, "s_angle_in_rad")
-    g = _real(s_angle_out_rad, "s_angle_out_rad")
+    a = check_real(s_angle_in_rad, "s_angle_in_rad")
+    g = check_real(s_angle_out_rad, "s_angle_out_rad")
     shape = _shape(t, n, a, g, what="incidence, index and s angles")
     return t, n, a, g, shape
 
@@ -166,7 +150,7 @@ def rotator(beta_rad: ArrayLike) -> NDArray[np.float64]:
     A linear polarization at angle ``psi`` in the old frame is at ``psi - beta`` in the new one.
     ``rotator(a) @ rotator(b) = rotator(a + b)``; ``rotator(pi)`` is the identity.
     """
-    b = _real(beta_rad, "beta_rad")
+    b = check_real(beta_rad, "beta_rad")
     c, s = np.cos(2 * b), np.sin(2 * b)
     M = _matrix(b.shape, 4)
     M[..., 0, 0] = 1.0
@@ -190,8 +174,8 @@ def partial_polarizer(k_x: ArrayLike, k_y: ArrayLike) -> NDArray[np.float64]:
 
     Raises PolnavError unless ``0 <= k <= 1`` (NaN is an error too) and the shapes broadcast.
     """
-    kx = _real(k_x, "k_x")
-    ky = _real(k_y, "k_y")
+    kx = check_real(k_x, "k_x")
+    ky = check_real(k_y, "k_y")
     for name, k in (("k_x", kx), ("k_y", ky)):
         if not np.all((k >= 0) & (k <= 1)):
             raise PolnavError(f"{name} must be an intensity transmittance in [0, 1], got {k!r}")
@@ -214,7 +198,7 @@ def retarder(delta_rad: ArrayLike) -> NDArray[np.float64]:
 
         [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, cos d, sin d], [0, 0, -sin d, cos d]]
     """
-    d = _real(delta_rad, "delta_rad")
+    d = check_real(delta_rad, "delta_rad")
     c, s = np.cos(d), np.sin(d)
     M = _matrix(d.shape, 4)
     M[..., 0, 0] = 1.0
@@ -373,7 +357,7 @@ def incident_from_reflected(
         raise PolnavError(f"min_abs_cos_delta must be in [0, 1], got {min_abs_cos_delta!r}")
     if not 0.0 < mxi <= np.pi / 2:
         raise PolnavError(f"max_incidence_rad must be in (0, pi/2], got {max_incidence_rad!r}")
-    tt = _real(t, "t")
+    tt = check_real(t, "t")
     if tt.ndim < 1 or tt.shape[-1] != 3:
         raise PolnavError(f"t must be the reflected linear Stokes (t0, t1, t2), shape (..., 3), got {tt.shape}")
     inc, n, a, g, shape = _geometry(incidence_rad, n_complex, s_angle_in_rad, s_angle_out_rad)
@@ -407,125 +391,3 @@ def incident_from_reflected(
     out[..., 2] = sa * s1 + ca * s2
     out[~valid] = np.nan
     return out, valid, condition
-
-
-# -- unpolarized light: shape from polarization (calibration step 1) -------------------------
-def _dop_terms(n: NDArray, t: NDArray) -> tuple[NDArray, NDArray]:
-    """DoP ``(Rs - Rp)/(Rs + Rp)`` of reflected unpolarized light and its derivative in ``t``,
-    in real arithmetic (fast per pixel): with ``w = a + ib``, ``n^2 = mr + i mi``, ``c = cos t``,
-    ``Rs = ((c - a)^2 + b^2) / ((c + a)^2 + b^2)``,
-    ``Rp = ((mr c - a)^2 + (mi c - b)^2) / ((mr c + a)^2 + (mi c + b)^2)`` and
-    ``dw/dt = -sin t cos t / w``."""
-    c, s = np.cos(t), np.sin(t)
-    m = n * n
-    mr, mi = m.real, m.imag
-    w = _w(n, t)
-    a, b = w.real, w.imag
-    dc = -s
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = s * c / (a * a + b * b)
-        da, db = -g * a, g * b
-        ps, qs = c - a, c + a
-        Ns, Ds = ps * ps + b * b, qs * qs + b * b
-        dNs = 2 * (ps * (dc - da) + b * db)
-        dDs = 2 * (qs * (dc + da) + b * db)
-        pr, pi_, qr, qi = mr * c - a, mi * c - b, mr * c + a, mi * c + b
-        Np, Dp = pr * pr + pi_ * pi_, qr * qr + qi * qi
-        dNp = 2 * (pr * (mr * dc - da) + pi_ * (mi * dc - db))
-        dDp = 2 * (qr * (mr * dc + da) + qi * (mi * dc + db))
-        R_s, R_p = Ns / Ds, Np / Dp
-        dR_s = (dNs * Ds - Ns * dDs) / (Ds * Ds)
-        dR_p = (dNp * Dp - Np * dDp) / (Dp * Dp)
-        tot = R_s + R_p
-        return (R_s - R_p) / tot, 2 * (R_p * dR_s - R_s * dR_p) / (tot * tot)
-
-
-def unpolarized_reflection_dop(n_complex: ArrayLike, incidence_rad: ArrayLike) -> NDArray[np.float64]:
-    """Degree of polarization ``(Rs - Rp)/(Rs + Rp)`` of unpolarized light after reflection
-    from air onto ``n_complex`` at ``incidence_rad`` (broadcast). It is >= 0 and the reflected
-    AoP is along s (perpendicular to the plane of incidence). 0 at normal and grazing incidence,
-    largest at :func:`max_unpolarized_dop` (1 at Brewster's angle for a dielectric)."""
-    R_s, R_p, _ = fresnel_reflectance(n_complex, incidence_rad)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return (R_s - R_p) / (R_s + R_p)
-
-
-def _scalar_index(n_complex: ArrayLike) -> complex:
-    n = check_index(n_complex)
-    if n.ndim != 0:
-        raise PolnavError(f"n_complex must be a single complex index here, got shape {n.shape}")
-    if n == 1:
-        raise PolnavError("n_complex = 1 does not reflect: no degree of polarization to invert")
-    return complex(n)
-
-
-@lru_cache(maxsize=32)
-def _branch(n: complex) -> tuple[float, float, NDArray, NDArray]:
-    """``(t_max, dop_max, t_table, dop_table)`` of the monotonic branch ``[0, t_max]``."""
-    nn = np.asarray(n, dtype=np.complex128)
-    lo, hi = 0.0, np.pi / 2  # bisection on the sign of the analytic derivative (unimodal DoP)
-    for _ in range(64):
-        mid = 0.5 * (lo + hi)
-        if _dop_terms(nn, np.asarray(mid))[1] > 0:
-            lo = mid
-        else:
-            hi = mid
-    t_max = 0.5 * (lo + hi)
-    t_tab = np.linspace(0.0, t_max, _TABLE_SIZE)
-    d_tab = _dop_terms(nn, t_tab)[0]
-    d_tab[0] = 0.0
-    if not np.all(np.diff(d_tab) > 0):
-        raise PolnavError(f"the reflected DoP of index {n} is not monotonic below its maximum; cannot invert it")
-    d_max = float(d_tab[-1])
-    v_tab = _branch_coordinate(d_tab, d_max)
-    for a in (t_tab, v_tab):
-        a.flags.writeable = False
-    return float(t_max), d_max, t_tab, v_tab
-
-
-def _branch_coordinate(d: NDArray, d_max: float) -> NDArray:
-    """``(2/pi) asin(sqrt(d / d_max))``: ``t`` is close to linear in it at both ends of the branch
-    (``d ~ t^2`` near 0, ``d_max - d ~ (t_max - t)^2`` near the top)."""
-    return (2 / np.pi) * np.arcsin(np.sqrt(np.clip(d / d_max, 0.0, 1.0)))
-
-
-def max_unpolarized_dop(n_complex: ArrayLike) -> tuple[float, float]:
-    """``(incidence_rad, dop)`` at the maximum of :func:`unpolarized_reflection_dop` over
-    ``[0, pi/2]``: the end of the branch that :func:`incidence_from_unpolarized_dop` inverts.
-    Aluminium: 79.84 deg, 0.2575 (close to, not at, its principal angle 79.86 deg); a dielectric
-    with ``n > 1``: Brewster's angle, 1. ``n_complex`` is one index."""
-    t_max, d_max, _, _ = _branch(_scalar_index(n_complex))
-    return t_max, d_max
-
-
-def incidence_from_unpolarized_dop(dop: ArrayLike, n_complex: ArrayLike) -> NDArray[np.float64]:
-    """Incidence angle (radians) at which unpolarized light reflects from ``n_complex`` with the
-    degree of polarization ``dop``: the inverse of :func:`unpolarized_reflection_dop` on its
-    monotonic branch ``[0, t_max]`` (``t_max``, ``dop_max`` from :func:`max_unpolarized_dop`).
-
-    ``dop`` in ``[0, dop_max]`` maps to ``[0, t_max]`` (values within 1e-12 outside, rounding,
-    are clipped); any other value (noise can push a measured DoP above ``dop_max``) or NaN gives
-    NaN: clip first if the branch end is wanted. Vectorized: a 16385-point table (interpolated
-    in ``asin(sqrt(dop / dop_max))``, in which the angle is nearly linear at both ends) gives the
-    angle to about 5e-9 rad and one Newton step on the analytic derivative, kept inside the
-    table's bracket, brings it to about 1e-12 rad. Where ``dop`` is flat the inverse itself is
-    ill-conditioned and rounding dominates: near normal incidence (``dop ~ t^2``: about 1e-10 rad
-    at 1e-5 rad, up to ~1e-7 rad for a rounding-level ``dop``) and close to ``dop_max``.
-    The other branch, ``[t_max, pi/2]``, is not returned. ``n_complex`` is one index.
-    """
-    nn = _scalar_index(n_complex)
-    _, d_max, t_tab, v_tab = _branch(nn)
-    d = _real(dop, "dop")
-    ok = (d >= -_DOP_SLACK) & (d <= d_max + _DOP_SLACK)  # False for NaN
-    dd = np.where(ok, np.clip(d, 0.0, d_max), 0.0)
-    v = _branch_coordinate(dd, d_max)
-    k = np.clip(np.searchsorted(v_tab, v), 1, v_tab.size - 1)
-    lo, hi = t_tab[k - 1], t_tab[k]
-    x = np.interp(v, v_tab, t_tab)
-    n = np.asarray(nn, dtype=np.complex128)
-    for _ in range(_NEWTON_STEPS):
-        f, df = _dop_terms(n, x)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(df > 0, (f - dd) / df, 0.0)
-        x = np.clip(x - np.nan_to_num(step), lo, hi)
-    return np.where(ok, x, np.nan)

@@ -1,64 +1,27 @@
-"""Mirror calibration from unpolarized light (thesis section 4.2.2, step 1): the shape and
-placement of a catadioptric camera's mirror from one exposure of the sensor inside a sheet of
-paper.
-
-Unpolarized light reflected at incidence ``theta`` leaves polarized along the s direction with
-the degree of polarization ``(R_s - R_p)/(R_s + R_p)``
-(:func:`polnav.optics.mueller.unpolarized_reflection_dop`). Seen by the telecentric camera, the
-incidence is the mirror normal's zenith angle and s is the tangential direction, at
-``psi + 90 deg`` in the image (:mod:`polnav.camera.catadioptric`). So, per pixel,
-
-1. :func:`estimate_mirror_normals`: ``theta`` from the reflected DoP
-   (:func:`~polnav.optics.mueller.incidence_from_unpolarized_dop`) and ``psi`` from the
-   reflected AoP, with first-order standard deviations from the sensor noise;
-2. :func:`fit_mirror` / :func:`fit_mirror_normals`: least squares
-   (``scipy.optimize.least_squares``) of the mirror's centre ``(cx, cy)`` and shape parameters
-   to those normals. Given the DoP and its noise (:func:`fit_mirror_normals` passes them) the
-   residuals are taken on the DoP itself, with weights and sample selection from the model held
-   fixed within each pass: the estimate is then unbiased at the level of its own noise (fitting
-   the per-pixel angles with their measured sigmas is biased by many sigmas on a large mirror).
-
-**Raw Stokes.** Step 1 needs the reflected Stokes as the camera measures them, in the image
-frame: ``stokes_image(camera, frames, calibrate=False)``, with ``camera`` built from the best
-prior description of the sensor (its field-of-view mask selects the samples used).
-
-**Scale.** The normal field of a mirror seen orthographically does not change when the mirror
-and the pixel scale grow together, so a fit determines one length per shape in pixels (e.g.
-``R_m / pixel_scale_m`` for a sphere): by default ``pixel_scale_m`` (the telecentric lens'
-magnification) is held fixed, and so is ``R_m`` (the rim, measured mechanically) for the shapes
-with a second parameter. :func:`fit_mirror` refuses a set of free parameters the normals cannot
-separate.
-"""
+"""The mirror's centre and shape fitted to measured normals (thesis section 4.2.2, step 1;
+:mod:`polnav.camera.mirror_calibration`): weighted least squares on the DoP and AoP of
+unpolarized light, with weights and sample selection held per pass."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from polnav.camera.inverse import StokesImage
-from polnav.camera.polarizer import analyzer_matrix
-from polnav.camera.spec import MIRROR_SHAPES, CameraSpec, MirrorSpec
+from polnav.camera.mirror_calibration.normals import MirrorNormals
+from polnav.camera.spec import CameraSpec, CatadioptricSpec
 from polnav.errors import PolnavError
+from polnav.geometry import wrap_angle
 from polnav.optics.fresnel import ALUMINIUM_INDEX
+from polnav.optics.mirror_spec import MIRROR_PARAMETERS, MIRROR_SHAPES, MirrorSpec
 from polnav.optics.mirrors import mirror_from_spec
-from polnav.optics.mueller import (
-    incidence_from_unpolarized_dop,
-    unpolarized_reflection_dop,
-)
+from polnav.optics.unpolarized import unpolarized_reflection_dop
 
-__all__ = [
-    "DEFAULT_FREE",
-    "MirrorFit",
-    "MirrorNormals",
-    "estimate_mirror_normals",
-    "fit_mirror",
-    "fit_mirror_normals",
-]
+__all__ = ["DEFAULT_FREE", "MirrorFit", "fit_mirror", "fit_mirror_normals"]
 
 #: Parameters :func:`fit_mirror` fits by default, per shape (the rest are held at ``initial``).
 DEFAULT_FREE: dict[str, tuple[str, ...]] = {
@@ -68,38 +31,6 @@ DEFAULT_FREE: dict[str, tuple[str, ...]] = {
     "hyperbolic": ("cx", "cy", "h_m", "e"),
 }
 _GEOMETRY = ("cx", "cy", "pixel_scale_m")
-
-
-@dataclass(frozen=True)
-class MirrorNormals:
-    """Per-sample mirror normals measured from unpolarized light, flat ``(N,)`` arrays over the
-    samples kept: pixel coordinates ``u``, ``v``; the reflected degree of polarization ``dop``
-    (debiased for the noise, see :func:`estimate_mirror_normals`) and its first-order standard
-    deviation ``dop_sigma``; the normal's zenith angle ``theta`` (radians, = the incidence angle,
-    from ``dop``; NaN where ``dop`` lies above the largest DoP the mirror can give) and azimuth
-    ``psi`` (radians, the direction of the pixel from the mirror axis in the image: from image
-    +x toward +y, in ``(-pi, pi]``); their first-order standard deviations ``theta_sigma``
-    (infinite where ``dop`` is 0: the DoP is flat there) and ``psi_sigma``; and ``centre_px``,
-    the centre used to resolve the 180 deg ambiguity of ``psi`` and to set the noise's
-    reference direction; ``psi_noise`` the AoP's standard deviation times the DoP
-    (``psi_sigma = psi_noise / dop``), which :func:`fit_mirror` divides by the model's DoP."""
-
-    u: NDArray[np.float64]
-    v: NDArray[np.float64]
-    dop: NDArray[np.float64]
-    dop_sigma: NDArray[np.float64]
-    theta: NDArray[np.float64]
-    psi: NDArray[np.float64]
-    theta_sigma: NDArray[np.float64]
-    psi_sigma: NDArray[np.float64]
-    psi_noise: NDArray[np.float64]
-    centre_px: tuple[float, float]
-
-    @property
-    def weights(self) -> NDArray[np.float64]:
-        """``(N, 2)``: ``(1 / theta_sigma, 1 / psi_sigma)``, inverse standard deviations."""
-        with np.errstate(divide="ignore"):
-            return np.stack([1.0 / self.theta_sigma, 1.0 / self.psi_sigma], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -140,93 +71,16 @@ class MirrorFit:
     def pixel_scale_m(self) -> float:
         return self.values["pixel_scale_m"]
 
-    def camera_spec(self, spec: CameraSpec) -> CameraSpec:
-        """``spec`` (catadioptric) with the fitted mirror, centre and pixel scale."""
-        if spec.model != "catadioptric":
+    def camera_spec(self, spec: CatadioptricSpec) -> CatadioptricSpec:
+        """``spec`` with the fitted mirror (of the same index), centre and pixel scale."""
+        if not isinstance(spec, CatadioptricSpec):
             raise PolnavError(f'a mirror fit updates a "catadioptric" camera spec, got model {spec.model!r}')
-        return replace(spec, mirror=self.mirror, centre_px=self.centre_px, pixel_scale_m=self.pixel_scale_m)
-
-
-def estimate_mirror_normals(image: StokesImage, index: complex = ALUMINIUM_INDEX,
-                            centre_px: ArrayLike | None = None) -> MirrorNormals:
-    """Per-sample mirror normals from a :class:`~polnav.camera.inverse.StokesImage` of
-    unpolarized light holding the *raw reflected* Stokes in the image frame
-    (``stokes_image(camera, frames, calibrate=False)``; a calibrated image is refused).
-
-    The noise: ``C`` (the Stokes covariance of each sample from the sensor noise) is split along
-    and across the direction the polarization must have, s, at ``psi_c + 90 deg`` with
-    ``psi_c`` the pixel's direction from ``centre_px`` (an estimate of the image of the mirror
-    axis; default: the intensity-weighted centroid of the valid samples): ``C_par``, ``C_perp``.
-    Taking the direction from the geometry rather than from the measured AoP keeps the weights
-    independent of the noise they weigh (with the 0/45/90 stack's unequal S1 and S2 noise, a
-    measured direction biases both the DoP and the fit).
-
-    * The reflected DoP: ``P = sqrt(S1^2 + S2^2)`` is debiased to second order,
-      ``dop = sqrt(max(P^2 - C_perp, 0)) / S0`` (the plain ``P`` is biased up by
-      ``C_perp / (2 P)``); ``dop_sigma = sqrt(C_par - 2 dop C_0par + dop^2 C_00) / S0`` (first
-      order). ``theta =`` :func:`~polnav.optics.mueller.incidence_from_unpolarized_dop`
-      ``(dop, index)``, on the branch below the DoP's maximum (aluminium: 79.8 deg), and
-      ``theta_sigma = dop_sigma / (dU / dtheta)``.
-    * The reflected AoP is along s, ``psi + 90 deg`` modulo 180: ``psi = AoP - 90 deg``, on the
-      side of ``centre_px`` where the pixel lies; ``psi_noise = sqrt(C_perp) / (2 S0)``.
-
-    Every valid sample with a finite DoP is kept (a selection on the measured DoP would bias the
-    fit): :func:`fit_mirror` selects by the DoP its model predicts.
-    """
-    if not isinstance(image, StokesImage):
-        raise PolnavError(f"expected a StokesImage, got {type(image).__name__}")
-    if image.transfer_inv is not None:
-        raise PolnavError(
-            "estimate_mirror_normals needs the raw reflected Stokes of the image, not calibrated incident "
-            "ones: make the image with stokes_image(camera, frames, calibrate=False)"
-        )
-    if centre_px is None:
-        w = np.where(image.valid & np.isfinite(image.stokes[..., 0]), image.stokes[..., 0], 0.0)
-        tot = w.sum()
-        if not tot > 0:
-            raise PolnavError("cannot estimate the mirror centre: the image has no valid bright sample")
-        centre = (float((w * image.u).sum() / tot), float((w * image.v).sum() / tot))
-    else:
-        c = np.asarray(centre_px, dtype=np.float64)
-        if c.shape != (2,) or not np.all(np.isfinite(c)):
-            raise PolnavError(f"centre_px must be two finite pixel coordinates [cx, cy], got {centre_px!r}")
-        centre = (float(c[0]), float(c[1]))
-
-    S = image.stokes
-    C = _stokes_covariance(image)
-    s0, s1, s2 = S[..., 0], S[..., 1], S[..., 2]
-    uu = np.broadcast_to(np.asarray(image.u, dtype=np.float64), s0.shape)
-    vv = np.broadcast_to(np.asarray(image.v, dtype=np.float64), s0.shape)
-    side = np.arctan2(vv - centre[1], uu - centre[0])
-    c2, s2a = np.cos(2 * side + np.pi), np.sin(2 * side + np.pi)  # the s direction, psi_c + 90 deg
-    c_par = C[..., 1, 1] * c2 * c2 + 2.0 * C[..., 1, 2] * c2 * s2a + C[..., 2, 2] * s2a * s2a
-    c_perp = C[..., 1, 1] * s2a * s2a - 2.0 * C[..., 1, 2] * c2 * s2a + C[..., 2, 2] * c2 * c2
-    c_0par = C[..., 0, 1] * c2 + C[..., 0, 2] * s2a
-    with np.errstate(divide="ignore", invalid="ignore"):
-        p = np.sqrt(np.maximum(s1 * s1 + s2 * s2 - c_perp, 0.0)) / s0
-        var_p = (c_par - 2.0 * p * c_0par + p * p * C[..., 0, 0]) / (s0 * s0)
-        psi_noise = np.sqrt(c_perp) / (2.0 * s0)
-    keep = (image.valid & np.isfinite(p) & np.isfinite(var_p) & (var_p > 0) & (s0 > 0)
-            & np.isfinite(psi_noise) & (psi_noise > 0))
-    if not keep.any():
-        raise PolnavError("no sample of the image has a usable reflected DoP (is the image the raw reflected "
-                          "one, and the mirror in the camera's field of view?)")
-    u, v = uu[keep], vv[keep]
-    pk = p[keep]
-    sig_p = np.sqrt(var_p[keep])
-    theta = incidence_from_unpolarized_dop(pk, index)  # NaN above the branch's maximum
-    slope = _dop_slope(index, theta)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        theta_sigma = np.where(slope > 0, sig_p / slope, np.inf)
-        psi_sigma = np.where(pk > 0, psi_noise[keep] / pk, np.inf)
-    psi0 = np.mod(image.aop[keep] - np.pi / 2, np.pi)  # modulo 180 deg
-    sk = side[keep]
-    psi = _wrap(np.where(np.abs(_wrap(psi0 - sk)) <= np.pi / 2, psi0, psi0 - np.pi))
-    return MirrorNormals(u, v, pk, sig_p, theta, psi, theta_sigma, psi_sigma, psi_noise[keep], centre)
+        return replace(spec, mirror=replace(self.mirror, index=spec.mirror.index), centre_px=self.centre_px,
+                       pixel_scale_m=self.pixel_scale_m)
 
 
 def fit_mirror(theta: ArrayLike, psi: ArrayLike, u: ArrayLike, v: ArrayLike, weights: ArrayLike | None,
-               shape: str, initial: Mapping[str, float] | CameraSpec, *, free: Sequence[str] | None = None,
+               shape: str, initial: Mapping[str, float] | CatadioptricSpec, *, free: Sequence[str] | None = None,
                dop: ArrayLike | None = None, dop_sigma: ArrayLike | None = None,
                psi_noise: ArrayLike | None = None, min_snr: float = 5.0,
                index: complex = ALUMINIUM_INDEX, max_passes: int = 5) -> MirrorFit:
@@ -237,9 +91,9 @@ def fit_mirror(theta: ArrayLike, psi: ArrayLike, u: ArrayLike, v: ArrayLike, wei
     (inverse standard deviations of theta and psi, e.g. :attr:`MirrorNormals.weights`), ``(N,)``
     (both alike) or None (ones). ``shape``: ``spherical``, ``uniform``, ``parabolic`` or
     ``hyperbolic``. ``initial``: the starting values, a mapping with ``cx``, ``cy``,
-    ``pixel_scale_m`` and the shape's parameters (:class:`~polnav.camera.spec.MirrorSpec` names:
+    ``pixel_scale_m`` and the shape's parameters (:class:`~polnav.optics.mirror_spec.MirrorSpec` names:
     ``R_m``, ``h_m``, ``e``, ``tmax_deg``, ``rim_m``), or a catadioptric
-    :class:`~polnav.camera.spec.CameraSpec` of that shape. ``free``: the names to fit (default
+    :class:`~polnav.camera.spec.CatadioptricSpec` of that shape. ``free``: the names to fit (default
     :data:`DEFAULT_FREE` of the shape; the others are held).
 
     The model at pixel ``(u, v)``: ``x = (u - cx) s``, ``y = (v - cy) s``, ``theta_m = theta(r)``
@@ -248,7 +102,7 @@ def fit_mirror(theta: ArrayLike, psi: ArrayLike, u: ArrayLike, v: ArrayLike, wei
     * with ``dop``, ``dop_sigma`` and ``psi_noise`` (as :func:`estimate_mirror_normals` gives
       them: pass :func:`fit_mirror_normals` the :class:`MirrorNormals`), on the measurement
       itself: ``(dop - U(theta_m)) / dop_sigma`` and ``U(theta_m) wrap(psi - psi_m) / psi_noise``,
-      ``U`` = :func:`~polnav.optics.mueller.unpolarized_reflection_dop` for ``index`` (``weights``
+      ``U`` = :func:`~polnav.optics.unpolarized.unpolarized_reflection_dop` for ``index`` (``weights``
       are then unused). This is the unbiased form: inverting a noisy DoP to an angle, and
       weighting by the measured DoP, both bias the fit; and it holds on both sides of the DoP's
       maximum. Samples are used where the model's DoP is at least ``min_snr`` times
@@ -403,7 +257,7 @@ def fit_mirror(theta: ArrayLike, psi: ArrayLike, u: ArrayLike, v: ArrayLike, wei
     )
 
 
-def fit_mirror_normals(normals: MirrorNormals, shape: str, initial: Mapping[str, float] | CameraSpec,
+def fit_mirror_normals(normals: MirrorNormals, shape: str, initial: Mapping[str, float] | CatadioptricSpec,
                        **kwargs) -> MirrorFit:
     """:func:`fit_mirror` on the DoP and AoP of :func:`estimate_mirror_normals` (the unbiased
     form); ``kwargs`` as :func:`fit_mirror` (``free``, ``min_snr``, ``index``, ``max_passes``)."""
@@ -414,28 +268,9 @@ def fit_mirror_normals(normals: MirrorNormals, shape: str, initial: Mapping[str,
 
 
 # -- helpers ------------------------------------------------------------------------------
-def _dop_slope(index: complex, theta: NDArray) -> NDArray:
-    """``dU/dtheta`` of the unpolarized reflection DoP (central differences, one-sided at 0)."""
-    h = 1e-6
-    lo = np.maximum(theta - h, 0.0)
-    hi = np.minimum(theta + h, np.pi / 2)
-    with np.errstate(invalid="ignore"):
-        return (unpolarized_reflection_dop(index, hi) - unpolarized_reflection_dop(index, lo)) / (hi - lo)
-
-
-def _stokes_covariance(image: StokesImage) -> NDArray[np.float64]:
-    """``(h, w, 3, 3)`` first-order covariance of the (uncalibrated) Stokes of each sample, from
-    the intensity noise, as :meth:`StokesImage.aop_sigma` computes it."""
-    M = np.linalg.pinv(analyzer_matrix(image.angles_rad, image.extinction_ratio))
-    vp = image.var_pattern
-    iv = (np.asarray(image.v).astype(np.intp) % vp.shape[0], np.asarray(image.u).astype(np.intp) % vp.shape[1])
-    var = image.sigma_dn[..., None] ** 2 * vp[iv]
-    return np.einsum("ik,...k,jk->...ij", M, var, M)
-
-
 def _wrap(a: NDArray) -> NDArray:
-    """Angle in ``(-pi, pi]``."""
-    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+    """Angle in ``(-pi, pi]``: the geometry wrap mirrored."""
+    return -wrap_angle(-a)
 
 
 def _flat(a: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -445,20 +280,19 @@ def _flat(a: ArrayLike, name: str) -> NDArray[np.float64]:
     return x
 
 
-def _initial_values(initial: Mapping[str, float] | CameraSpec, shape: str) -> dict[str, float | None]:
-    keys = _GEOMETRY + ("R_m", "h_m", "e", "tmax_deg", "rim_m")
-    if isinstance(initial, CameraSpec):
-        if initial.model != "catadioptric" or initial.mirror is None:
-            raise PolnavError(f'initial must be a "catadioptric" camera spec, got model {initial.model!r}')
+def _initial_values(initial: Mapping[str, float] | CatadioptricSpec, shape: str) -> dict[str, float | None]:
+    keys = _GEOMETRY + MIRROR_PARAMETERS
+    if isinstance(initial, CameraSpec) and not isinstance(initial, CatadioptricSpec):
+        raise PolnavError(f'initial must be a "catadioptric" camera spec, got model {initial.model!r}')
+    if isinstance(initial, CatadioptricSpec):
         if initial.mirror.shape != shape:
             raise PolnavError(f"initial camera spec has a {initial.mirror.shape} mirror, the fit a {shape} one")
-        out: dict[str, float | None] = {f.name: getattr(initial.mirror, f.name) for f in fields(MirrorSpec)
-                                        if f.name != "shape"}
+        out: dict[str, float | None] = {k: getattr(initial.mirror, k) for k in MIRROR_PARAMETERS}
         out.update(cx=float(initial.centre_px[0]), cy=float(initial.centre_px[1]),
                    pixel_scale_m=float(initial.pixel_scale_m))
         return out
     if not isinstance(initial, Mapping):
-        raise PolnavError(f"initial must be a mapping of parameter values or a CameraSpec, got {type(initial).__name__}")
+        raise PolnavError(f"initial must be a mapping of parameter values or a CatadioptricSpec, got {type(initial).__name__}")
     unknown = [k for k in initial if k not in keys]
     if unknown:
         raise PolnavError(f"unknown initial parameter(s) {unknown} (known: {', '.join(keys)})")
