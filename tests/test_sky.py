@@ -18,7 +18,6 @@ from polnav.sky.rayleigh import (
     thesis_dop,
     thesis_incident_stokes,
     thesis_local_frame,
-    wrap_half_pi,
 )
 
 rng = np.random.default_rng(7)
@@ -67,7 +66,7 @@ def test_thesis_eq_3_2_matches_vector_form_eq_3_1():
     n = 20000
     z, a = rng.uniform(0, np.pi / 2, n), rng.uniform(0, 2 * np.pi, n)
     zs, as_ = rng.uniform(0, np.pi / 2, n), rng.uniform(0, 2 * np.pi, n)
-    diff = wrap_half_pi(thesis_aop(z, a, zs, as_) - thesis_aop_vector(z, a, zs, as_))
+    diff = wrap_axial(thesis_aop(z, a, zs, as_) - thesis_aop_vector(z, a, zs, as_))
     assert np.abs(diff).max() < 1e-9
 
 
@@ -78,7 +77,7 @@ def test_thesis_alpha_and_stokes_agree_with_the_rayleigh_e_vector():
     C, R, B = thesis_local_frame(z, a)
     r = RayleighSky(dop_max=0.7, luminance="uniform").evaluate(C, s)
     alpha = np.arctan2(np.sum(r.e_vector * B, -1), np.sum(r.e_vector * R, -1))
-    assert np.abs(wrap_half_pi(alpha - thesis_aop(z, a, zs, as_))).max() < 1e-9
+    assert np.abs(wrap_axial(alpha - thesis_aop(z, a, zs, as_))).max() < 1e-9
     assert np.allclose(thesis_dop(z, a, zs, as_, 0.7), r.dop)
     # eq. 4.21 in the frame (R, B); Stokes' own reference y is d x R = -B, so S2 flips sign
     st_thesis = thesis_incident_stokes(z, a, zs, as_, 0.7)

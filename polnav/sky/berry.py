@@ -36,6 +36,8 @@ from polnav.sky.model import (
     rayleigh_e_vector,
 )
 
+__all__ = ["BerrySky", "berry_ratio"]
+
 
 def berry_ratio(dirs_ned: np.ndarray, sun_ned: np.ndarray, separation_rad: float) -> np.ndarray:
     """``w_B / w_R`` at unit view directions (complex, shape (N,)).

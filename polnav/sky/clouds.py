@@ -23,6 +23,8 @@ from polnav.errors import PolnavError
 from polnav.geometry import rotate_about_axis, unit
 from polnav.sky.model import SkyModel, SkyRadiance, check_directions
 
+__all__ = ["CloudySky", "fibonacci_hemisphere", "random_cloud_field"]
+
 OpacityFn = Callable[[NDArray], NDArray]
 
 

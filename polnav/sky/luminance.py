@@ -16,6 +16,8 @@ from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
 
+__all__ = ["check_sky_parameters", "relative_luminance", "twilight_factor"]
+
 LUMINANCE_MODELS = ("uniform", "cie_clear")
 _CIE12 = (-1.0, -0.32, 10.0, -3.0, 0.45)
 

@@ -18,6 +18,17 @@ from polnav.errors import PolnavError
 from polnav.geometry import unit
 from polnav.sky.luminance import twilight_factor
 
+__all__ = [
+    "Ground",
+    "SkyModel",
+    "SkyRadiance",
+    "check_directions",
+    "perpendicular_e_vector",
+    "rayleigh_dop",
+    "rayleigh_e_vector",
+    "sky_and_ground",
+]
+
 
 @dataclass(frozen=True)
 class SkyRadiance:

@@ -1,12 +1,12 @@
 """The Rayleigh single-scattering sky, and the thesis' own formulas for it.
 
-Vector form (CONVENTIONS): the E-vector along ``s x d``, the degree of polarization
+Vector form (docs/conventions.md): the E-vector along ``s x d``, the degree of polarization
 ``p = p_max sin^2 g / (1 + cos^2 g)`` with ``g`` the scattering angle between ``s`` and ``d``.
 
 The thesis (Shabayek 2012, ch. 3 and 4) writes the same pattern in spherical coordinates:
 the angle of polarization ``alpha`` in the local frame of the sky point (eq. 3.1 in vector
 form, eq. 3.2 in closed form), the DoP (eq. 4.20) and the incident Stokes (eq. 4.21).
-The local frame used here, fixed by CONVENTIONS ("alpha is 0 on the solar-antisolar
+The local frame used here, fixed by docs/conventions.md ("alpha is 0 on the solar-antisolar
 meridian"): ``R`` the horizontal unit tangent toward increasing azimuth (north toward east) and
 ``B`` the unit tangent toward the zenith; ``alpha`` is the angle of ``E`` from ``R`` toward ``B``.
 """
@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from polnav.geometry import wrap_axial
 from polnav.sky.luminance import check_sky_parameters, relative_luminance
 from polnav.sky.model import (
     SkyModel,
@@ -26,6 +27,15 @@ from polnav.sky.model import (
     rayleigh_dop,
     rayleigh_e_vector,
 )
+
+__all__ = [
+    "RayleighSky",
+    "thesis_aop",
+    "thesis_aop_vector",
+    "thesis_dop",
+    "thesis_incident_stokes",
+    "thesis_local_frame",
+]
 
 
 @dataclass(frozen=True)
@@ -59,20 +69,15 @@ def thesis_local_frame(zenith_rad: ArrayLike, azimuth_rad: ArrayLike) -> tuple[N
     return C, R, B
 
 
-def thesis_aop_vector(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad) -> NDArray:
+def thesis_aop_vector(zenith_rad: ArrayLike, azimuth_rad: ArrayLike, sun_zenith_rad: ArrayLike, sun_azimuth_rad: ArrayLike) -> NDArray:
     """Thesis eq. 3.1 (vector form): ``E = S x C``, ``alpha = arctan((E.B) / (E.R))`` in (-pi/2, pi/2]."""
     C, R, B = thesis_local_frame(zenith_rad, azimuth_rad)
     S, _, _ = thesis_local_frame(sun_zenith_rad, sun_azimuth_rad)
     E = np.cross(S, C)
-    return wrap_half_pi(np.arctan2(np.sum(E * B, -1), np.sum(E * R, -1)))
+    return wrap_axial(np.arctan2(np.sum(E * B, -1), np.sum(E * R, -1)))
 
 
-def wrap_half_pi(angle_rad: ArrayLike) -> NDArray:
-    """An axial angle (modulo pi) into (-pi/2, pi/2]."""
-    return np.pi / 2 - np.mod(np.pi / 2 - np.asarray(angle_rad, float), np.pi)
-
-
-def thesis_aop(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad) -> NDArray:
+def thesis_aop(zenith_rad: ArrayLike, azimuth_rad: ArrayLike, sun_zenith_rad: ArrayLike, sun_azimuth_rad: ArrayLike) -> NDArray:
     """Thesis eq. 3.2, the AoP of the Rayleigh sky in closed form, radians in (-pi/2, pi/2]:
 
     ``alpha = arctan( sin(zs) sin(a - as) / (sin z cos zs - cos z sin zs cos(a - as)) )``
@@ -85,10 +90,11 @@ def thesis_aop(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad) -> NDAr
     num = np.sin(zs) * np.sin(a - as_)
     den = np.sin(z) * np.cos(zs) - np.cos(z) * np.sin(zs) * np.cos(a - as_)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return wrap_half_pi(np.arctan(num / den))
+        return wrap_axial(np.arctan(num / den))
 
 
-def thesis_dop(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad, dop_max: float = 1.0) -> NDArray:
+def thesis_dop(zenith_rad: ArrayLike, azimuth_rad: ArrayLike, sun_zenith_rad: ArrayLike, sun_azimuth_rad: ArrayLike,
+               dop_max: float = 1.0) -> NDArray:
     """Thesis eq. 4.20: ``p = p_max sin^2 g / (1 + cos^2 g)``,
     ``cos g = cos z cos zs + sin z sin zs cos(a - as)``."""
     z, a, zs, as_ = (np.asarray(x, float) for x in (zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad))
@@ -96,7 +102,8 @@ def thesis_dop(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad, dop_max
     return rayleigh_dop(cos_g, dop_max)
 
 
-def thesis_incident_stokes(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad,
+def thesis_incident_stokes(zenith_rad: ArrayLike, azimuth_rad: ArrayLike, sun_zenith_rad: ArrayLike,
+                           sun_azimuth_rad: ArrayLike,
                            dop_max: float = 1.0, intensity: ArrayLike = 1.0) -> NDArray:
     """Thesis eq. 4.21: incident Stokes ``[I, I p cos 2 alpha, I p sin 2 alpha]`` in the local
     frame ``(R, B)`` of the sky point, shape ``(..., 3)``."""
