@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from polnav.errors import PolnavError
-from polnav.geometry import direction_ned, rotate_about_axis, zenith_azimuth_ned
+from polnav.geometry import direction_ned, rotate_about_axis, wrap_axial, zenith_azimuth_ned
 from polnav.sky.berry import BerrySky
 from polnav.sky.clouds import CloudySky, fibonacci_hemisphere
 from polnav.sky.luminance import relative_luminance
