@@ -12,6 +12,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 from polnav.errors import PolnavError
 
+__all__ = ["map_chunks", "threads"]
+
 _pool: ThreadPoolExecutor | None = None
 _pool_workers = 0
 _pool_lock = threading.Lock()

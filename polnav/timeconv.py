@@ -1,4 +1,4 @@
-"""Times in, POSIX seconds out (CONVENTIONS.md: times are UTC).
+"""Times in, POSIX seconds out (docs/conventions.md: times are UTC).
 
 polnav takes a time as any of
 

@@ -13,7 +13,6 @@ from polnav.sun import (
     SolarPosition,
     delta_t_espenak_meeus,
     solar_position,
-    sun_vector_ned,
 )
 from polnav.timeconv import to_iso_utc, to_posix_seconds
 
@@ -102,7 +101,7 @@ def test_times_broadcast_against_places_as_a_grid():
     lon = np.array([-120.0, 10.0, 170.0])
     grid = solar_position(times, lat, lon, alt_m=100.0)
     assert grid.zenith_deg.shape == grid.azimuth_deg.shape == grid.elevation_deg.shape == (4, 3)
-    assert sun_vector_ned(times, lat, lon).shape == (4, 3, 3)
+    assert solar_position(times, lat, lon).sun_ned.shape == (4, 3, 3)
     for i in range(4):
         for j in range(3):
             one = solar_position(float(times[i, 0]), lat[j], lon[j], alt_m=100.0)
@@ -197,9 +196,6 @@ def test_sun_vector_is_unit_and_follows_the_ned_convention():
     assert np.all(ours.elevation_deg == 90.0 - ours.zenith_deg)
     assert np.all((ours.azimuth_deg >= 0.0) & (ours.azimuth_deg < 360.0))
     assert np.all((ours.zenith_deg >= 0.0) & (ours.zenith_deg <= 180.0))
-    t = np.array([1.6e9, 1.7e9])
-    assert np.array_equal(sun_vector_ned(t, 45.0, 7.0, alt_m=300.0),
-                          solar_position(t, 45.0, 7.0, alt_m=300.0).sun_ned)
 
 
 def test_refraction_lifts_the_sun_only_above_spa_limit():
