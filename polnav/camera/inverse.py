@@ -19,6 +19,14 @@ from polnav.camera.polarizer import DofpLayout, analyzer_matrix
 from polnav.camera.stokes import stokes_from_intensities
 from polnav.errors import PolnavError
 
+__all__ = [
+    "DARK_SIGMAS",
+    "DEMOSAIC_METHODS",
+    "StokesImage",
+    "interpolation_variance_pattern",
+    "stokes_image",
+]
+
 DEMOSAIC_METHODS = ("superpixel", "interpolate")
 #: A sample is dark when its S0 is below this many read-noise sigmas.
 DARK_SIGMAS = 10.0

@@ -181,7 +181,7 @@ class LensModel(ABC):
         """The linear Mueller block ``(..., 3, 3)`` taking the Stokes of the light arriving
         along each ray, in the frame ``(a_x, d x a_x)`` of :meth:`polarization_axes`, to the
         image-frame Stokes the polarizers see. ``None`` means identity: a lens keeps the
-        polarization (CONVENTIONS' lens rule is already in the axes). A mirror is not identity."""
+        polarization (the lens rule of docs/conventions.md is already in the axes). A mirror is not identity."""
         return None
 
     def stokes_transfer_inverse(self, rays: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]] | None:

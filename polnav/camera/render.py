@@ -19,6 +19,19 @@ from polnav.errors import PolnavError
 from polnav.geometry import check_rotation
 from polnav.sky.model import Ground, SkyModel, sky_and_ground
 
+__all__ = [
+    "AUTO_EXPOSURE_FILL",
+    "AUTO_EXPOSURE_MAX_GAIN",
+    "NoiseSpec",
+    "RenderedFrames",
+    "Scene",
+    "auto_exposure",
+    "camera_to_ned",
+    "render_frames",
+    "render_intensities",
+    "scene_stokes",
+]
+
 #: Rows rendered at once: bounds the temporaries to a few hundred MB at 2448 columns.
 _CHUNK_PIXELS = 1 << 19
 #: Auto exposure puts the brightest analyzer intensity at this fraction of full well...

@@ -1,5 +1,5 @@
 """Polarizer intensities to Stokes vectors, AoP and DoP, and their noise (the inverse camera
-model; CONVENTIONS.md, "Polarization in images").
+model; docs/conventions.md, "Polarization in images").
 
 Everything is in the image frame: polarizer angles and the AoP are measured from image +x
 toward image +y, in radians, modulo pi. Stokes vectors are stacked on the last axis

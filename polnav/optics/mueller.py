@@ -11,7 +11,7 @@ amplitudes ``(Ex, Ey)`` (physical field ``Re(E exp(-i omega t))``)::
     S3 = 2 Im(Ex conj(Ey))
 
 so ``S2`` is ``S1`` measured at +45 deg (from x toward y), and a linear polarization at angle
-``psi`` from x toward y has ``(S1, S2) = S0 (cos 2psi, sin 2psi)`` (the CONVENTIONS AoP).
+``psi`` from x toward y has ``(S1, S2) = S0 (cos 2psi, sin 2psi)`` (the AoP of docs/conventions.md).
 ``S3 > 0`` when the E-vector turns from y toward x, i.e. counterclockwise as seen by an observer
 looking toward the source (left-handed in Born & Wolf's naming, positive helicity). Stokes vectors
 have 3 ``(S0, S1, S2)`` or 4 components on the last axis; Mueller matrices are ``(..., 4, 4)``

@@ -55,7 +55,7 @@ class SkyRadiance:
 
     def stokes(self, dirs: ArrayLike, ref_x: ArrayLike) -> NDArray[np.float64]:
         """Linear Stokes ``(N, 3)`` = ``I [1, p cos 2psi, p sin 2psi]``, ``psi`` from
-        :meth:`aop_in_frame` (CONVENTIONS: ``S1 = S0 p cos 2 AoP``, ``S2 = S0 p sin 2 AoP``)."""
+        :meth:`aop_in_frame` (docs/conventions.md: ``S1 = S0 p cos 2 AoP``, ``S2 = S0 p sin 2 AoP``)."""
         psi = self.aop_in_frame(dirs, ref_x)
         ip = self.intensity * self.dop
         return np.stack([self.intensity, ip * np.cos(2 * psi), ip * np.sin(2 * psi)], axis=-1)
@@ -91,7 +91,7 @@ def perpendicular_e_vector(e: NDArray, d: NDArray) -> NDArray:
 
 
 def rayleigh_e_vector(dirs: NDArray, sun: NDArray) -> NDArray:
-    """Single-scattering E-vector ``s x d`` (CONVENTIONS), unit; arbitrary where ``d = +-s``."""
+    """Single-scattering E-vector ``s x d`` (docs/conventions.md), unit; arbitrary where ``d = +-s``."""
     return perpendicular_e_vector(np.cross(sun, dirs), dirs)
 
 
