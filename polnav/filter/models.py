@@ -34,30 +34,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
+from polnav.filter.checks import vec3
 from polnav.filter.quaternion import euler_zyx_s, rotate_inverse_s
+from polnav.geometry import wrap_angle
 
-__all__ = [
-    "EulerModel",
-    "VectorModel",
-    "as_vec3",
-    "gravity_model",
-    "heading_model",
-    "roll_pitch_model",
-    "tangent_basis",
-    "wrap_angle",
-]
+__all__ = ["DOWN_NED", "EulerModel", "VectorModel", "gravity_model", "heading_model", "roll_pitch_model"]
 
 TWO_PI = 2.0 * math.pi
 
 
-def wrap_angle(a):
-    """Angles wrapped to ``[-pi, pi)`` (arrays or floats)."""
-    return (np.asarray(a) + math.pi) % TWO_PI - math.pi
-
-
-def _tangent_s(m):
+def tangent_s(m):
     """Two unit vectors (tuples) ``t1, t2 = m x t1`` completing the unit ``m`` to a right-handed
-    orthonormal frame."""
+    orthonormal frame: :func:`polnav.geometry.tangent_basis` on floats, for the per-step path."""
     mx, my, mz = m
     ax, ay, az = abs(mx), abs(my), abs(mz)
     # t1 = m x (the coordinate axis least aligned with m), normalized
@@ -72,33 +60,12 @@ def _tangent_s(m):
     return (t1x, t1y, t1z), (my * t1z - mz * t1y, mz * t1x - mx * t1z, mx * t1y - my * t1x)
 
 
-def tangent_basis(m) -> NDArray[np.float64]:
-    """3x2 orthonormal basis ``[t1, t2]`` of the plane perpendicular to the unit vector ``m``,
-    with ``(m, t1, t2)`` right-handed."""
-    t1, t2 = _tangent_s((float(m[0]), float(m[1]), float(m[2])))
-    return np.array((t1, t2)).T
-
-
-def as_vec3(v, label: str) -> NDArray[np.float64]:
-    """``v`` as a float64 array of shape (3,) (as given when it is one); errors name ``label``.
-    Finiteness is the caller's to check (on the floats it takes out anyway)."""
-    if type(v) is not np.ndarray or v.dtype != np.float64:
-        try:
-            v = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise PolnavError(f"{label} must be a 3-vector of numbers, got {v!r}") from None
-    if v.shape != (3,):
-        raise PolnavError(f"{label} must be a 3-vector, got shape {v.shape}")
-    return v
-
-
 def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
     """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``."""
-    v = as_vec3(v, f"{model}: {what}")
-    x, y, z = v.tolist()
+    x, y, z = vec3(v, f"{model}: {what}").tolist()
     n = math.sqrt(x * x + y * y + z * z)
     if not math.isfinite(n):
-        raise PolnavError(f"{model}: {what} must be finite, got {v.tolist()}")
+        raise PolnavError(f"{model}: {what} must be finite, got {[x, y, z]}")
     if n == 0:
         raise PolnavError(f"{model}: {what} must not be the zero vector")
     return (x / n, y / n, z / n)
@@ -163,7 +130,7 @@ class VectorModel:
         self._m = m = _unit3_s(meas_body, name, "measured body vector")
         self._r = _unit3_s(ref_ned, name, "NED reference vector")
         C = _cov3_s(cov_body, name)
-        self._t = (t1, t2) = _tangent_s(m)
+        self._t = (t1, t2) = tangent_s(m)
         self._H = None  # T.T as an array, built when asked for
         self.z = _Z2
         # Rt = T.T C T on floats (the sums in numpy's order: (T.T C) T)

@@ -1,0 +1,72 @@
+"""Delayed fusion: the events of the last ``max_delay_s`` seconds with the state after each, so
+that an observation stamped in the past is fused at its own time and the later events replayed.
+
+An event is ``None`` (a start or reset), ``("gyro", w)`` (a propagation to its time),
+``("acc", a, V)`` (an inertial-mode accelerometer sample, airspeed ``V`` or ``None``),
+``("gacc", a, V, base)`` (a block-mode sample with an airspeed) or ``("obs", kind, model)``.
+Each entry is ``(t, event, backend state, latest gyro sample, gravity average, its rotation)``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+
+__all__ = ["DelayBuffer", "next_gyro", "replay"]
+
+
+class DelayBuffer:
+    """The entries of the last ``max_delay_s`` seconds (and the one before them)."""
+
+    __slots__ = ("entries", "max_delay_s")
+
+    def __init__(self, max_delay_s: float) -> None:
+        self.max_delay_s = float(max_delay_s)
+        self.entries: deque = deque()
+
+    def push(self, t: float, ev, state, gyro, gav, gav_rot) -> None:
+        evs = self.entries
+        evs.append((t, ev, state, gyro, gav, gav_rot))
+        horizon = t - self.max_delay_s - 1e-9
+        while len(evs) > 1 and evs[1][0] <= horizon:
+            evs.popleft()
+
+    def clear(self) -> None:
+        self.entries.clear()
+
+    def covers(self, t: float, now: float) -> bool:
+        """Whether an observation stamped ``t`` (before ``now``) can still be fused."""
+        evs = self.entries
+        return not (t < now - self.max_delay_s - 1e-9 or not evs or evs[0][0] > t + 1e-9)
+
+    def rewind(self, t: float) -> tuple[tuple, list]:
+        """Remove the entries after ``t``; return the last entry at or before ``t`` (it stays)
+        and the removed ones, oldest first."""
+        evs = self.entries
+        i = len(evs) - 1
+        while i > 0 and evs[i][0] > t + 1e-9:
+            i -= 1
+        later = [evs.pop() for _ in range(len(evs) - 1 - i)][::-1]
+        return evs[-1], later
+
+
+def next_gyro(later: list, default):
+    """The gyro sample of the first propagation among ``later`` (``default`` if none)."""
+    return next((e[1][1] for e in later if e[1] is not None and e[1][0] == "gyro"), default)
+
+
+def replay(later: list, gyro: Callable, acc: Callable, block_gravity: Callable, obs: Callable) -> None:
+    """Run the events ``later`` again, oldest first: ``gyro(w, t)``, ``acc(a, V)``,
+    ``block_gravity(a, V, base)``, ``obs(kind, model)`` (each records its event anew)."""
+    for te, ev, *_ in later:
+        if ev is None:
+            continue
+        tag = ev[0]
+        if tag == "gyro":
+            gyro(ev[1], te)
+        elif tag == "acc":
+            acc(ev[1], ev[2])
+        elif tag == "gacc":
+            block_gravity(ev[1], ev[2], ev[3])
+        else:
+            obs(ev[1], ev[2])
