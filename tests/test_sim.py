@@ -350,15 +350,15 @@ def test_rendered_observations_agree_with_truth():
 
 
 def test_sun_observations_along_draws():
-    """Both draws: the isotropic tangent error of sigma per axis, the fov cut and the shapes."""
+    """The isotropic tangent error of sigma per axis, the fov cut and the shapes."""
     rng = np.random.default_rng(0)
     s = rng.standard_normal((4000, 3))
     s[:, 2] = -np.abs(s[:, 2]) - 1.0  # all above the horizon of an up-looking camera
     s /= np.linalg.norm(s, axis=1, keepdims=True)
     t = np.arange(len(s)) * 0.1
     ref = np.array([0.0, 0.6, -0.8])
-    for draw in ("angle", "tangent"):
-        obs = sun_observations_along(t, s, ref, 0.5, seed=[2, 3], draw=draw, latency_s=0.05)
+    for seed in (0, [2, 3]):
+        obs = sun_observations_along(t, s, ref, 0.5, seed=seed, latency_s=0.05)
         assert len(obs) == len(s) and obs[0].kind == "sun" and obs[0].t_arrival == pytest.approx(0.05)
         assert np.allclose(obs[5].ref, ref) and np.allclose(obs.truth, s)
         rms = np.sqrt(np.mean(obs.error_rad**2)) / DEG

@@ -24,7 +24,6 @@ from polnav.sim.records import SimObservations, common_args, frame_times, outlie
 __all__ = [
     "DEFAULT_ROLL_PITCH_SIGMA_DEG",
     "DEFAULT_SUN_SIGMA_DEG",
-    "SUN_ERROR_DRAWS",
     "heading_observations",
     "roll_pitch_observations",
     "sun_observations",
@@ -38,23 +37,13 @@ _DEG = np.pi / 180.0
 DEFAULT_SUN_SIGMA_DEG = 0.1
 #: Default roll/pitch sigma of a horizon fix (deg): conservative, for the fast path only.
 DEFAULT_ROLL_PITCH_SIGMA_DEG = 1.0
-#: How :func:`sun_observations_along` draws the tangent-plane error (its ``draw`` argument).
-SUN_ERROR_DRAWS = ("angle", "tangent")
-
-
-def _phase_frame(s: NDArray) -> tuple[NDArray, NDArray]:
-    """The phase origin of an ``"angle"`` draw for unit rows ``s``: ``e1 = s x x`` (``s x y`` where
-    ``|s_x| >= 0.9``), normalized, and ``e2 = s x e1``."""
-    helper = np.where(np.abs(s[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
-    e1 = np.cross(s, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    return e1, np.cross(s, e1)
 
 
 def _perturb(s: NDArray, angle: NDArray, rng: np.random.Generator) -> NDArray:
     """Unit rows ``s`` rotated by ``angle`` (rad) along the great circle toward a uniformly random
     tangent direction ``u``: ``cos(angle) s + sin(angle) u``."""
-    e1, e2 = _phase_frame(s)
+    B = tangent_basis(s)
+    e1, e2 = B[..., 0], B[..., 1]
     phi = rng.uniform(0.0, 2 * np.pi, len(s))
     u = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
     return np.cos(angle)[:, None] * s + np.sin(angle)[:, None] * u
@@ -71,19 +60,15 @@ def _unit_rows(name: str, v: ArrayLike, m: int) -> NDArray[np.float64]:
 def sun_observations_along(t: ArrayLike, sun_body: ArrayLike, sun_ned: ArrayLike,
                            sigma_deg: float = DEFAULT_SUN_SIGMA_DEG, *, seed: int | Sequence[int] = 0,
                            outlier_fraction: float = 0.0, outlier_range_deg: tuple[float, float] = (5.0, 90.0),
-                           latency_s: float = 0.0, half_fov_deg: float | None = None,
-                           draw: str = "angle") -> SimObservations:
+                           latency_s: float = 0.0, half_fov_deg: float | None = None) -> SimObservations:
     """``sun`` observations of the true body sun directions ``sun_body`` (m, 3, unit) at the
     exposures ``t`` (m,), ``ref`` the NED sun ``sun_ned`` ((3,) or (m, 3), unit).
 
     ``half_fov_deg``: keep only the exposures whose sun lies within that angle of the body's up
     axis ``-z`` (an up-looking camera). ``z`` is the truth ``s`` moved by an isotropic
-    tangent-plane error of ``sigma_deg`` per axis, drawn from ``seed`` as ``draw`` says:
-
-    * ``"angle"``: an angle ``sigma sqrt(n1^2 + n2^2)`` (Rayleigh: RMS ``sigma sqrt 2``, median
-      ``sigma sqrt(2 ln 2)``) toward a uniform direction, along the great circle;
-    * ``"tangent"``: ``(a, b)`` independent ``N(0, sigma^2)`` along :func:`polnav.geometry.tangent_basis`
-      ``(t1, t2)`` of ``s``, ``z = (s + a t1 + b t2) / |s + a t1 + b t2|``.
+    tangent-plane error of ``sigma_deg`` per axis, drawn from ``seed``: ``(a, b)`` independent
+    ``N(0, sigma^2)`` along :func:`polnav.geometry.tangent_basis` ``(t1, t2)`` of ``s``,
+    ``z = (s + a t1 + b t2) / |s + a t1 + b t2|``.
 
     ``cov = sigma^2 (I - z z^T)`` (rank 2, the compass' form). Outliers: ``outlier_fraction`` of
     them a direction ``outlier_range_deg`` away from the truth. ``.error_rad``: the angle between
@@ -99,8 +84,6 @@ def sun_observations_along(t: ArrayLike, sun_body: ArrayLike, sun_ned: ArrayLike
     frac = number("outlier_fraction", outlier_fraction, 0.0, 1.0)
     lat = number("latency_s", latency_s, 0.0, 3600.0)
     lo, hi = outlier_range(outlier_range_deg)
-    if draw not in SUN_ERROR_DRAWS:
-        raise PolnavError(f"draw must be one of {SUN_ERROR_DRAWS}, got {draw!r}")
     if not isinstance(seed, (int, np.integer)):
         if isinstance(seed, str) or not isinstance(seed, Sequence) or not seed:
             raise PolnavError(f"seed must be an integer >= 0 or a sequence of them, got {seed!r}")
@@ -114,12 +97,8 @@ def sun_observations_along(t: ArrayLike, sun_body: ArrayLike, sun_ned: ArrayLike
         ref = ref[seen] if ref.ndim == 2 else ref
         m = len(t)
     rng = np.random.default_rng(seed)
-    if draw == "angle":
-        angle = sigma * np.sqrt(rng.standard_normal(m) ** 2 + rng.standard_normal(m) ** 2)
-        z = _perturb(s, angle, rng)
-    else:
-        ab = rng.normal(0.0, sigma, (m, 2))
-        z = s + np.einsum("nij,nj->ni", tangent_basis(s), ab)
+    ab = rng.normal(0.0, sigma, (m, 2))
+    z = s + np.einsum("nij,nj->ni", tangent_basis(s), ab)
     mask = outlier_mask(m, frac, rng)
     if mask.any():
         z[mask] = _perturb(s[mask], rng.uniform(lo * _DEG, hi * _DEG, mask.sum()), rng)
@@ -136,7 +115,7 @@ def sun_observations(flight: Flight, rate_hz: float = 10.0, sigma_deg: float = D
                      seed: int = 0, outlier_fraction: float = 0.0, outlier_range_deg: tuple[float, float] = (5.0, 90.0),
                      latency_s: float = 0.0, t0_s: float = 0.0, sun_ned: ArrayLike | None = None) -> SimObservations:
     """``sun`` observations along a flight at ``rate_hz`` (exposures at ``t0_s + k / rate_hz``):
-    :func:`sun_observations_along` (``draw="angle"``) of the true body sun ``R_nb^T ref``, ``ref``
+    :func:`sun_observations_along` of the true body sun ``R_nb^T ref``, ``ref``
     the ephemeris sun at each exposure (``sun_ned`` fixes it instead). Raises
     :class:`PolnavError` when the sun is below the night limit (-6 deg)."""
     common_args(sigma_deg, outlier_fraction, latency_s, seed)
