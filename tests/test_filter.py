@@ -17,8 +17,54 @@ from polnav.filter import (
     ImuNoise,
     run_filter,
 )
-from polnav.filter import quaternion as Q
 from polnav.observations import make_observation
+
+
+# -- rotations for the tests: scipy's Rotation on scalar-first quaternions ---------------------
+def _R(q):
+    return Rotation.from_quat(np.asarray(q, dtype=np.float64), scalar_first=True)
+
+
+def _q(r):
+    return r.as_quat(canonical=True, scalar_first=True)
+
+
+def qmul(p, q):
+    return _q(_R(p) * _R(q))
+
+
+def qconj(q):
+    return _q(_R(q).inv())
+
+
+def qexp(v):
+    return _q(Rotation.from_rotvec(np.asarray(v, dtype=np.float64)))
+
+
+def qlog(q):
+    return _R(q).as_rotvec()
+
+
+def qnorm(q):
+    return _q(_R(q))
+
+
+def rot(q, v):
+    return _R(q).apply(v)
+
+
+def rot_inv(q, v):
+    return _R(q).inv().apply(v)
+
+
+def to_euler(q):
+    """``(roll, pitch, yaw)`` (ZYX) of scalar-first quaternions."""
+    e = _R(q).as_euler("ZYX")
+    return e[..., 2], e[..., 1], e[..., 0]
+
+
+def from_euler(r, p, y):
+    return _q(Rotation.from_euler("ZYX", [y, p, r]))
 
 DEG = math.pi / 180
 G = 9.80665
@@ -66,7 +112,7 @@ class Truth:
 
 def att_err(q_est, q_true):
     """Body-frame error dtheta with q_true = q_est (x) Exp(dtheta)."""
-    return Q.to_rotvec(Q.multiply(Q.conjugate(q_est), q_true))
+    return qlog(qmul(qconj(q_est), q_true))
 
 
 def run_late_and_now(tr, acc, **kw):
@@ -103,10 +149,10 @@ def _spin_run(f, tr, obs, acc=None, every=5):
 @pytest.mark.parametrize("kind", KINDS)
 def test_zero_noise_converges_to_the_truth(kind):
     tr = Truth(T=10.0)
-    q0 = Q.multiply(tr.q(0.0), Q.from_rotvec([2 * DEG, -3 * DEG, 4 * DEG]))
+    q0 = qmul(tr.q(0.0), qexp([2 * DEG, -3 * DEG, 4 * DEG]))
     # exact data, but stated noise of a good compass (0.05 deg) and a near-perfect gyro (no
     # sensitivity error either)
-    kw = {"imu": ImuNoise(gyro_noise=1e-6, gyro_bias_walk=1e-8), "gravity_sigma_rad": 0.002, "gravity_rate_tol": 10.0}
+    kw = {"imu": ImuNoise(gyro_noise=1e-6, gyro_bias_walk=1e-8), "gravity_sigma_rad": 0.002, "gravity_rate_tol_rad_s": 10.0}
     h = run_filter(tr.t, tr.gyro, tr.acc(), tr.sun_obs(cov_sigma=0.05 * DEG), kind=kind, q_nb0=q0, **kw)
     err = np.linalg.norm(att_err(h.q_nb, tr.q(h.t)), axis=-1)
     # from 5.4 deg to the truth: below 0.002 deg (no noise; the limit is the truth itself)
@@ -175,9 +221,9 @@ def test_gating_rejects_outliers_and_counts_them(kind):
 @pytest.mark.parametrize("kind", KINDS)
 def test_realignment_after_persistent_rejection(kind):
     tr = Truth(T=8.0, seed=3)
-    wrong = Q.multiply(Q.from_rotvec([0, 0, 60 * DEG]), tr.q(0.0))  # heading off by 60 deg
+    wrong = qmul(qexp([0, 0, 60 * DEG]), tr.q(0.0))  # heading off by 60 deg
     # the truth spins in place (no centripetal acceleration): no turn-rate inflation of gravity
-    f = AttitudeFilter(kind, init_attitude_sigma_deg=1.0, realign_after=5, history_every=1, gravity_rate_tol=10.0)
+    f = AttitudeFilter(kind, init_attitude_sigma_deg=1.0, realign_after=5, history_every=1, gravity_rate_tol_rad_s=10.0)
     f.initialize(wrong, t=0.0)
     _spin_run(f, tr, tr.sun_obs(sigma=0.2 * DEG), tr.acc(sigma=0.02))
     hl = f.health
@@ -240,7 +286,7 @@ def test_nees_over_a_short_monte_carlo_is_in_the_chi2_band(kind, runs):
     for r in range(runs):
         e0 = rng.multivariate_normal(np.zeros(6), P0)
         tr = Truth(w=(0.1, 0.05, 0.2), bias=e0[3:], arw=imu.gyro_noise, rate=100.0, T=5.0, seed=100 + r)
-        q_hat0 = Q.multiply(tr.q(0.0), Q.conjugate(Q.from_rotvec(e0[:3])))  # q_true = q_hat (x) Exp(e0)
+        q_hat0 = qmul(tr.q(0.0), qconj(qexp(e0[:3])))  # q_true = q_hat (x) Exp(e0)
         # the filter told the true noise: white gyro noise, 1 deg sun, 0.02 rad gravity
         # direction (the adaptive inflation, meant for manoeuvres, switched off)
         f = AttitudeFilter(
@@ -249,8 +295,8 @@ def test_nees_over_a_short_monte_carlo_is_in_the_chi2_band(kind, runs):
             init_attitude_sigma_deg=3.0,
             init_bias_sigma_deg_s=0.3,
             gravity_sigma_rad=0.02,
-            gravity_rate_tol=1e3,
-            gravity_acc_tol=1e3,
+            gravity_rate_tol_rad_s=1e3,
+            gravity_acc_tol_g=1e3,
         )
         f.initialize(q_hat0, t=0.0)
         obs = iter(tr.sun_obs(every=0.2, sigma=1.0 * DEG))
@@ -273,17 +319,17 @@ def test_nees_over_a_short_monte_carlo_is_in_the_chi2_band(kind, runs):
 def test_heading_and_roll_pitch_updates(kind):
     tr = Truth(w=(0.0, 0.0, 0.3), T=5.0, seed=7)
     f = AttitudeFilter(kind, init_attitude_sigma_deg=5.0)
-    f.initialize(Q.multiply(tr.q(0.0), Q.from_rotvec([2 * DEG, 2 * DEG, -3 * DEG])), t=0.0)
+    f.initialize(qmul(tr.q(0.0), qexp([2 * DEG, 2 * DEG, -3 * DEG])), t=0.0)
     for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
         f.predict(g, ti)
         if i % 10 == 0:
-            r, p, y = Q.to_euler_zyx(tr.q(ti))
+            r, p, y = to_euler(tr.q(ti))
             assert f.update_heading(float(y), 0.1 * DEG, ti)
             assert f.update_roll_pitch(float(r), float(p), np.eye(2) * (0.1 * DEG) ** 2, ti)
     assert np.linalg.norm(att_err(f.q_nb, tr.q(tr.t[-1]))) < 0.05 * DEG
     # a heading across the +-180 deg cut is a small residual, not a 360 deg one
     f2 = AttitudeFilter(kind)
-    f2.initialize(Q.from_euler_zyx(0.0, 0.0, math.radians(179.5)), t=0.0)
+    f2.initialize(from_euler(0.0, 0.0, math.radians(179.5)), t=0.0)
     assert f2.update_heading(math.radians(-179.5), 1 * DEG, 0.0)
     assert abs(f2.euler_deg[2]) > 179.0
 
@@ -293,8 +339,8 @@ def test_magnetometer_update(kind):
     tr = Truth(T=3.0)
     mag_ned = np.array([0.2, 0.02, 0.45])
     # the truth turns in place (no centripetal acceleration): no turn-rate inflation of gravity
-    f = AttitudeFilter(kind, gravity_rate_tol=10.0)
-    f.initialize(Q.multiply(tr.q(0.0), Q.from_rotvec([0, 0, 3 * DEG])), t=0.0)
+    f = AttitudeFilter(kind, gravity_rate_tol_rad_s=10.0)
+    f.initialize(qmul(tr.q(0.0), qexp([0, 0, 3 * DEG])), t=0.0)
     acc = tr.acc()
     for i, (ti, g) in enumerate(zip(tr.t, tr.gyro)):
         f.predict(g, ti)
@@ -399,7 +445,7 @@ def test_triad_recovers_the_attitude():
 
     q = Rotation.from_euler("ZYX", [2.0, 0.3, -0.4]).as_quat()[[3, 0, 1, 2]]
     down, sun = np.array([0, 0, 1.0]), SUN_NED
-    qe = triad(Q.rotate_inverse(q, down), down, Q.rotate_inverse(q, sun), sun)
+    qe = triad(rot_inv(q, down), down, rot_inv(q, sun), sun)
     assert abs(abs(qe @ q) - 1) < 1e-12
     with pytest.raises(PolnavError):
         triad(down, down, down, down)
@@ -421,8 +467,8 @@ def test_vector_update_consistent_with_a_wide_uncertainty_about_the_sun_axis():
     sa, sp, sn = 10 * DEG, 2 * DEG, 0.2 * DEG
     nees = {"ekf": [], "ukf": []}
     for _ in range(150):
-        qt = Q.normalize(rng.standard_normal(4))
-        m = Q.rotate_inverse(qt, SUN_NED)
+        qt = qnorm(rng.standard_normal(4))
+        m = rot_inv(qt, SUN_NED)
         t1 = np.cross(m, [1.0, 0, 0])
         t1 /= np.linalg.norm(t1)
         B = np.column_stack([m, t1, np.cross(m, t1)])
@@ -431,7 +477,7 @@ def test_vector_update_consistent_with_a_wide_uncertainty_about_the_sun_axis():
         P[:3, :3] = P3
         P[3:, 3:] = np.eye(3) * 1e-6
         d = np.linalg.cholesky(P3) @ rng.standard_normal(3)
-        qh = tuple(Q.multiply(qt, Q.from_rotvec(-d)))  # q_true = q_hat (x) Exp(d)
+        qh = tuple(qmul(qt, qexp(-d)))  # q_true = q_hat (x) Exp(d)
         mm = m + B[:, 1:] @ (sn * rng.standard_normal(2))
         model = VectorModel(mm, SUN_NED, sn**2 * (np.eye(3) - np.outer(mm, mm) / (mm @ mm)))
         if len(nees["ukf"]) == 0:  # noise-free: the measured value is the sigma function at the truth
@@ -441,7 +487,7 @@ def test_vector_update_consistent_with_a_wide_uncertainty_about_the_sun_axis():
         for kind, be in (("ekf", ErrorStateEKF(DEFAULT_IMU)), ("ukf", UsqueUKF(DEFAULT_IMU))):
             be.reset(qh, np.zeros(3), P)
             be.update(model)
-            err = Q.to_rotvec(Q.multiply(Q.conjugate(np.array(be.q)), qt))
+            err = qlog(qmul(qconj(np.array(be.q)), qt))
             nees[kind].append(err @ np.linalg.solve(be.P[:3, :3], err))
     assert np.mean(nees["ekf"]) < 4.0
     assert np.mean(nees["ukf"]) < 4.0
@@ -449,8 +495,8 @@ def test_vector_update_consistent_with_a_wide_uncertainty_about_the_sun_axis():
 
 def _tilt_err(q_est, q_true):
     """Angle (rad) between the estimated and the true body down directions."""
-    d_est = np.array([Q.rotate_inverse(q, [0.0, 0.0, 1.0]) for q in np.atleast_2d(q_est)])
-    d_true = np.array([Q.rotate_inverse(q, [0.0, 0.0, 1.0]) for q in np.atleast_2d(q_true)])
+    d_est = np.array([rot_inv(q, [0.0, 0.0, 1.0]) for q in np.atleast_2d(q_est)])
+    d_true = np.array([rot_inv(q, [0.0, 0.0, 1.0]) for q in np.atleast_2d(q_true)])
     return np.arccos(np.clip(np.sum(d_est * d_true, axis=-1), -1.0, 1.0))
 
 
@@ -479,9 +525,9 @@ def test_inertial_gravity_averages_out_linear_acceleration_that_biases_the_block
     resid = wts @ Rotation.from_rotvec(-np.outer(s, w)).apply(a_cen)  # the average's steady state
     pred_block, pred_avg = tilt_by(a_cen), tilt_by(resid)
     assert pred_block > 4.0 * DEG and pred_avg < 0.2 * pred_block
-    q0 = Q.multiply(tr.q(0.0), Q.from_rotvec([3 * DEG, -2 * DEG, 0.0]))
+    q0 = qmul(tr.q(0.0), qexp([3 * DEG, -2 * DEG, 0.0]))
     # no turn-rate inflation (the same for both): the spin is not a coordinated turn here
-    kw = {"q_nb0": q0, "gravity_rate_tol": 100.0, "gyro_bias_walk": 1e-7, "gravity_tau_s": tau}
+    kw = {"q_nb0": q0, "gravity_rate_tol_rad_s": 100.0, "gyro_bias_walk_rad_s_rts": 1e-7, "gravity_tau_s": tau}
     err = {}
     for mode in ("block", "inertial"):
         h = run_filter(tr.t, tr.gyro, acc, (), gravity_mode=mode, **kw)
@@ -536,7 +582,7 @@ def _coordinated_turn(bank_deg=30.0, V=15.0, T=20.0, rate=100.0, seed=0, arw=0.0
     phi = bank_deg * DEG
     psi_dot = G * math.tan(phi) / V
     w = psi_dot * np.array([0.0, math.sin(phi), math.cos(phi)])
-    tr = Truth(w=w, q0=Q.from_euler_zyx(phi, 0.0, 0.7), T=T, rate=rate, seed=seed, arw=arw)
+    tr = Truth(w=w, q0=from_euler(phi, 0.0, 0.7), T=T, rate=rate, seed=seed, arw=arw)
     f = tr.R(tr.t).inv().apply([0.0, 0.0, -G]) + V * np.cross(w, [1.0, 0.0, 0.0])
     return tr, f
 
@@ -551,8 +597,8 @@ def test_airspeed_compensation_removes_the_coordinated_turn_tilt_of_block_gravit
     tr, f = _coordinated_turn(30.0, V, T=20.0)
     assert np.allclose(f[:, :2], 0.0, atol=1e-9)  # no lateral specific force
     acc = f + 0.05 * tr.rng.normal(size=f.shape)
-    q0 = Q.multiply(tr.q(0.0), Q.from_rotvec([3 * DEG, -2 * DEG, 0.0]))
-    kw = {"q_nb0": q0, "gravity_mode": "block", "gyro_bias_walk": 1e-7}
+    q0 = qmul(tr.q(0.0), qexp([3 * DEG, -2 * DEG, 0.0]))
+    kw = {"q_nb0": q0, "gravity_mode": "block", "gyro_bias_walk_rad_s_rts": 1e-7}
     h0 = run_filter(tr.t, tr.gyro, acc, (), **kw)
     h1 = run_filter(tr.t, tr.gyro, acc, (), airspeed_m_s=V, **kw)
     hv = run_filter(tr.t, tr.gyro, acc, (), airspeed_m_s=np.full(tr.t.size, V), **kw)
@@ -562,9 +608,9 @@ def test_airspeed_compensation_removes_the_coordinated_turn_tilt_of_block_gravit
     assert np.allclose(hv.q_nb, h1.q_nb)  # a scalar and a constant array are the same
     assert h1.health["gravity_accepted"] > 500 and h1.health["gravity_skipped"] == 0
     # the tilt covariance: P's attitude block across the body down direction (yaw is unobserved)
-    from polnav.filter.models import tangent_basis
+    from polnav.geometry import tangent_basis
 
-    Tb = tangent_basis(Q.rotate_inverse(h1.q_nb[-1], [0.0, 0.0, 1.0]))
+    Tb = tangent_basis(rot_inv(h1.q_nb[-1], [0.0, 0.0, 1.0]))
     sig = math.sqrt(float(np.max(np.linalg.eigvalsh(Tb.T @ h1.P[-1][:3, :3] @ Tb))))
     assert sig < 0.5 * DEG
     assert e0.min() > 5 * DEG, e0.min() / DEG  # biased toward level (the truth is 30 deg bank)
@@ -608,7 +654,7 @@ def test_overriding_the_gyro_noise_keeps_the_rest_of_the_imu_model():
     """gyro_noise / gyro_bias_walk replace only themselves: the preset's sensitivity error and
     accelerometer figure stay (they once fell back to zero)."""
     base = ImuNoise.preset("bmi088")
-    f = AttitudeFilter(imu="bmi088", gyro_noise=1e-4)
+    f = AttitudeFilter(imu="bmi088", gyro_noise_rad_s_rthz=1e-4)
     assert f.imu.gyro_noise == 1e-4 and f.imu.gyro_bias_walk == base.gyro_bias_walk
     assert f.imu.gyro_scale_sigma == base.gyro_scale_sigma > 0 and f.imu.acc_noise == base.acc_noise
 
@@ -618,11 +664,11 @@ def test_realignment_waits_for_two_rejected_observations_that_agree():
     rejected (clean) one asks for a correction the corrupted one did not, and the one after
     agrees with it: the realignment comes then, and from a clean fix."""
     tr = Truth(T=4.0, seed=5)
-    wrong = Q.multiply(Q.from_rotvec([0, 0, 60 * DEG]), tr.q(0.0))
+    wrong = qmul(qexp([0, 0, 60 * DEG]), tr.q(0.0))
     obs = tr.sun_obs(sigma=0.1 * DEG)
     bad = obs[4]  # the fifth: 30 deg off about the body's x axis
-    obs[4] = make_observation("sun", bad.t, Q.rotate(Q.from_rotvec([30 * DEG, 0, 0]), bad.z), bad.cov, bad.ref)
-    f = AttitudeFilter("ekf", init_attitude_sigma_deg=1.0, realign_after=5, gravity_rate_tol=10.0)
+    obs[4] = make_observation("sun", bad.t, rot(qexp([30 * DEG, 0, 0]), bad.z), bad.cov, bad.ref)
+    f = AttitudeFilter("ekf", init_attitude_sigma_deg=1.0, realign_after=5, gravity_rate_tol_rad_s=10.0)
     f.initialize(wrong, t=0.0)
     _spin_run(f, tr, obs, tr.acc(sigma=0.02))
     assert f.health["realignments"] == 1 and f.health["sun_rejected"] == 7
@@ -634,10 +680,10 @@ def test_roll_pitch_realignment_recovers_a_wrong_tilt():
     realign_after-th (agreeing with the one before) roll and pitch are reset from it, the yaw
     kept; the later fixes are accepted and hold the truth."""
     tr = Truth(T=3.0, seed=6)
-    wrong = Q.multiply(tr.q(0.0), Q.from_rotvec([20 * DEG, 0, 0]))
+    wrong = qmul(tr.q(0.0), qexp([20 * DEG, 0, 0]))
     obs = []
     for tk in np.arange(0.0, 3.0, 0.1):
-        r, p, _ = Q.to_euler_zyx(tr.q(tk))
+        r, p, _ = to_euler(tr.q(tk))
         obs.append(make_observation("roll_pitch", float(tk), [float(r), float(p)], np.eye(2) * (0.2 * DEG) ** 2))
     f = AttitudeFilter("ekf", init_attitude_sigma_deg=1.0, realign_after=5)
     f.initialize(wrong, t=0.0)
@@ -657,7 +703,7 @@ def test_roll_pitch_realignment_recovers_a_wrong_tilt():
                 assert accepted
             k += 1
     assert f.health["roll_pitch_rejected"] == 5
-    r_true, p_true, _ = np.degrees(Q.to_euler_zyx(tr.q(tr.t[-1])))
+    r_true, p_true, _ = np.degrees(to_euler(tr.q(tr.t[-1])))
     assert max(abs(f.euler_deg[0] - r_true), abs(f.euler_deg[1] - p_true)) < 0.5
 
 
@@ -668,7 +714,7 @@ def test_a_start_from_late_observations_begins_at_their_time():
     tr = Truth(T=4.0, rate=200.0, seed=7, arw=0.01 * DEG)
     late = tr.sun_obs(sigma=0.1 * DEG, latency=0.2)
     for tk in np.arange(0.0, tr.t[-1] - 0.2, 0.1):
-        r, p, _ = Q.to_euler_zyx(tr.q(tk))
+        r, p, _ = to_euler(tr.q(tk))
         late.append(make_observation("roll_pitch", float(tk), np.array([float(r), float(p)]) + 0.1 * DEG,
                                          np.eye(2) * (0.2 * DEG) ** 2, t_arrival=float(tk) + 0.2))
     now = [make_observation(o.kind, o.t, o.z, o.cov, o.ref) for o in late]
@@ -688,7 +734,7 @@ def test_gyro_sensitivity_is_estimated_within_its_covariance(kind):
     """A BMI088 (scale +-1 %, cross-axis +-1 %) over a 60 s simulated flight with sun and horizon
     fixes: the correction C = (I + S)^-1 - I is learned (its error a fraction of the prior's)
     and within 4 sigma of its covariance, element by element."""
-    from polnav.flightsim import (
+    from polnav.sim import (
         BMI088,
         roll_pitch_observations,
         simulate_flight,
@@ -742,7 +788,7 @@ def test_ekf_transition_matches_finite_differences_of_the_propagation():
         d = np.zeros(12)
         d[k] = eps
         pert = step(d[:3], d[3:])
-        col = Q.to_rotvec(Q.multiply(Q.conjugate(np.array(ref.q)), np.array(pert.q))) / eps
+        col = qlog(qmul(qconj(np.array(ref.q)), np.array(pert.q))) / eps
         assert np.linalg.norm(col - F[:3, 3 + k]) < np.linalg.norm(omega) * dt * np.linalg.norm(F[:3, 3 + k]), (k, col)
 
 

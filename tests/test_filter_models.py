@@ -17,9 +17,9 @@ from polnav.filter.models import (
     gravity_model,
     heading_model,
     roll_pitch_model,
-    tangent_basis,
-    wrap_angle,
 )
+from polnav.geometry import tangent_basis, wrap_angle
+from test_filter import from_euler, qconj, qexp, qmul, rot_inv, to_euler
 
 rng = np.random.default_rng(7)
 
@@ -34,8 +34,8 @@ def numeric_jacobian(model, q, eps=1e-6):
     for k in range(3):
         d = np.zeros(3)
         d[k] = eps
-        hp = model.predict(tuple(Q.multiply(q, Q.from_rotvec(d))))
-        hm = model.predict(tuple(Q.multiply(q, Q.from_rotvec(-d))))
+        hp = model.predict(tuple(qmul(q, qexp(d))))
+        hm = model.predict(tuple(qmul(q, qexp(-d))))
         cols.append(model.residual(hp, hm) / (2 * eps))
     return np.column_stack(cols)
 
@@ -52,7 +52,7 @@ def test_tangent_basis_is_orthonormal_and_perpendicular():
 def test_vector_model_jacobian_matches_finite_differences():
     for q in random_q(30):
         ref = rng.normal(size=3)
-        meas = Q.rotate_inverse(q, ref)
+        meas = rot_inv(q, ref)
         m = VectorModel(meas, ref, np.eye(3) * 1e-4)
         h, H = m.predict_and_jacobian(tuple(q))
         assert np.allclose(h, 0, atol=1e-12) and np.allclose(h, m.predict(tuple(q)))
@@ -60,7 +60,7 @@ def test_vector_model_jacobian_matches_finite_differences():
         assert np.allclose(H, m.jacobian(tuple(q)))
         # off the measurement the Jacobian stays the one at the measurement: it differs from
         # the local derivative to first order in the angle between prediction and measurement
-        q_off = Q.multiply(q, Q.from_rotvec(0.01 * rng.normal(size=3)))
+        q_off = qmul(q, qexp(0.01 * rng.normal(size=3)))
         assert np.abs(m.jacobian(tuple(q_off)) - numeric_jacobian(m, q_off)).max() < 0.1
 
 
@@ -69,10 +69,10 @@ def test_vector_model_residual_is_the_exact_perpendicular_error():
     exactly, even for large d; rotations about the measured vector are unobserved (H m = 0)."""
     for q in random_q(10):
         ref = rng.normal(size=3)
-        meas = Q.rotate_inverse(q, ref)
+        meas = rot_inv(q, ref)
         m = VectorModel(meas, ref, np.eye(3) * 1e-4)
         d = m.T @ rng.normal(size=2) * 0.3
-        q_hat = Q.multiply(q, Q.conjugate(Q.from_rotvec(d)))
+        q_hat = qmul(q, qconj(qexp(d)))
         y = m.residual(m.z, m.predict(tuple(q_hat)))
         assert np.allclose(y, m.T.T @ d, atol=1e-12)
         assert np.allclose(m.jacobian(tuple(q)) @ m.m, 0, atol=1e-14)
@@ -91,7 +91,7 @@ def test_vector_model_noise_maps_to_the_rotation_space():
 @pytest.mark.parametrize("which", [(2,), (0, 1), (0, 1, 2)])
 def test_euler_jacobian_matches_finite_differences(which):
     for q in random_q(40):
-        _, p, _ = Q.to_euler_zyx(q)
+        _, p, _ = to_euler(q)
         if abs(p) > 1.4:
             continue
         m = EulerModel(which, np.zeros(len(which)), np.eye(len(which)))
@@ -111,10 +111,10 @@ def test_heading_residual_wraps_and_mean_handles_negative_weights():
 
 def test_roll_pitch_and_gravity_models():
     r, p, y = 0.3, -0.2, 1.0
-    q = tuple(Q.from_euler_zyx(r, p, y))
+    q = tuple(from_euler(r, p, y))
     m = roll_pitch_model(r, p, np.eye(2) * 1e-4)
     assert np.allclose(m.predict(q), [r, p])
-    acc = -9.81 * Q.rotate_inverse(q, [0, 0, 1.0])  # specific force at rest
+    acc = -9.81 * rot_inv(q, [0, 0, 1.0])  # specific force at rest
     g = gravity_model(acc, 0.01)
     assert np.allclose(g.predict(q), 0, atol=1e-12)
     assert np.allclose(g.R, 1e-4 * np.eye(2))
@@ -210,7 +210,7 @@ def test_turning_cov_is_the_rotation_during_the_timestamp_error(kind):
     w = np.array([0.7, -1.9, 2.4])
     if kind == "vector":
         sun = np.array([0.55, 0.35, -0.757]) / np.linalg.norm([0.55, 0.35, -0.757])
-        m = VectorModel(Q.rotate_inverse(np.array(q), sun), sun, 1e-6 * np.eye(3))
+        m = VectorModel(rot_inv(np.array(q), sun), sun, 1e-6 * np.eye(3))
     elif kind == "roll_pitch":
         m = roll_pitch_model(0.1, -0.2, np.diag([1e-6, 2e-6]))
     else:
