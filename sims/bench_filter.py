@@ -23,6 +23,8 @@ if __package__ in (None, ""):  # run as ``python sims/bench_filter.py``: the rep
 
 from polnav.bench import bench_filter_speed, report
 from polnav.errors import PolnavError
+from polnav.geometry import STANDARD_GRAVITY_M_S2
+from polnav.imu import ICM42688P
 from sims.broad import broad_rows
 from sims.flights import (
     BENCH_FLIGHT_IMU_RATE_HZ,
@@ -83,9 +85,7 @@ def bench_filter(repeat: int = 5, n_flights: int = 100, broad_dir: str | Path | 
     # the same flights again: with the filter's defaults (not configured for the IMU); with no
     # horizon in view (the sun alone beside the accelerometer), also after an accelerometer
     # calibration and with the airspeed for the centripetal compensation of gravity
-    from polnav.flightsim import GRAVITY_M_S2, ICM42688P
-
-    imu = replace(ICM42688P, accel_turn_on_bias=CALIBRATED_ACCEL_MG * 1e-3 * GRAVITY_M_S2)
+    imu = replace(ICM42688P, accel_turn_on_bias_m_s2=CALIBRATED_ACCEL_MG * 1e-3 * STANDARD_GRAVITY_M_S2)
     extra = (("clear, AttitudeFilter() defaults", {"filter_kwargs": {"imu": None},
                                                    "horizon_sigma_deg": HORIZON_SIGMA_DEG}),
              (f"clear, the horizon {HORIZON_SIGMA_DEG:g} deg off over 10 s (a skyline's error)",

@@ -24,8 +24,9 @@ if __package__ in (None, ""):  # run as ``python sims/broad.py``: the repository
 from polnav.errors import PolnavError
 from polnav.filter import run_filter
 from polnav.filter.quaternion import normalize, rotate_inverse
-from polnav.geometry import direction_ned, tangent_basis
+from polnav.geometry import direction_ned
 from polnav.observations import SunObservation
+from polnav.sim import sun_observations_along
 from sims.broad_io import broad_dir, find_broad_trials, load_broad_trial
 from sims.metrics import broad_errors, check_quats, on_grid, remove_mean_heading_offset
 from sims.pool import map_jobs
@@ -49,9 +50,9 @@ def sun_observations_from_truth(t: ArrayLike, q_nb: ArrayLike, sun_ned: ArrayLik
     times ``t``: one every ``1/rate_hz`` s (at the nearest truth sample), only where the truth is
     finite (and, with ``half_fov_deg``, only where the sun is within that angle of the body's up
     axis ``-z``, an up-looking camera). The true body sun vector ``R_nb^T sun_ned`` is perturbed
-    by independent Gaussian angles of ``sigma_deg`` along two tangent axes; the covariance is
-    ``sigma^2 (I - z z^T)`` (rank 2, in the tangent plane of the measured ``z``). ``sun_ned``
-    defaults to elevation 40 deg, azimuth 120 deg. ``t_arrival = t + latency_s``."""
+    by independent Gaussian angles of ``sigma_deg`` along two tangent axes, the covariance
+    ``sigma^2 (I - z z^T)`` (:func:`polnav.sim.sun_observations_along`, ``draw="tangent"``).
+    ``sun_ned`` defaults to elevation 40 deg, azimuth 120 deg. ``t_arrival = t + latency_s``."""
     t = np.asarray(t, dtype=np.float64)
     q = check_quats(q_nb, "q_nb")
     if t.shape != (len(q),):
@@ -66,19 +67,8 @@ def sun_observations_from_truth(t: ArrayLike, q_nb: ArrayLike, sun_ned: ArrayLik
     idx = np.unique(np.clip(np.searchsorted(t, times), 0, len(t) - 1))
     idx = idx[np.isfinite(q[idx]).all(axis=1)]
     s_body = rotate_inverse(normalize(q[idx]), sun)
-    if half_fov_deg is not None:
-        seen = -s_body[:, 2] >= np.cos(np.deg2rad(half_fov_deg))
-        idx, s_body = idx[seen], s_body[seen]
-    rng = np.random.default_rng(seed)
-    sigma = np.deg2rad(sigma_deg)
-    ab = rng.normal(0.0, sigma, (len(idx), 2))  # the error along two tangent axes of each vector
-    z = s_body + (tangent_basis(s_body) @ ab[..., None])[..., 0]
-    z /= np.linalg.norm(z, axis=-1, keepdims=True)
-    out = []
-    for k, zk in zip(idx, z):
-        cov = sigma**2 * (np.eye(3) - np.outer(zk, zk))
-        out.append(SunObservation(t=float(t[k]), sun_body=zk, cov_body=cov, sun_ned=sun, t_arrival=float(t[k]) + latency_s))
-    return out
+    return list(sun_observations_along(t[idx], s_body, sun, sigma_deg, seed=seed, latency_s=latency_s,
+                                       half_fov_deg=half_fov_deg, draw="tangent"))
 
 
 def _broad_polnav_job(args: tuple) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """Monte Carlo of the attitude filter over simulated flights: clear sky, corrupted camera
 observations, latency; RMSE, NEES consistency, divergences, gating and the cost of latency.
 
-The flights are :func:`polnav.flightsim.simulate_flight`'s; the camera's observations its fast
+The flights are :func:`polnav.sim.simulate_flight`'s; the camera's observations its fast
 path (the sun vector and the horizon's roll/pitch at the compass' sigma). ``sims/bench_filter.py``
 prints the tables of docs/benchmarks.md from these.
 """
@@ -24,7 +24,7 @@ from sims.metrics import attitude_error_vector, broad_error_angles, on_grid
 from sims.pool import map_jobs
 
 if TYPE_CHECKING:
-    from polnav.flightsim import Flight
+    from polnav.sim import Flight
 
 __all__ = ["BENCH_FLIGHT_DURATION_S", "BENCH_FLIGHT_IMU_RATE_HZ", "CALIBRATED_ACCEL_MG", "FLIGHT_CASES",
            "HORIZON_SIGMA_DEG", "START_WINDOW_S", "evaluate_flights", "filter_kwargs_for", "observation_status"]
@@ -50,8 +50,8 @@ FLIGHT_CASES = (("clear", 0.0, 0.0), ("10 % corrupted", 0.1, 0.0), ("200 ms late
 
 def _sun_obs_for_flight(flight: Flight, rate_hz: float, sigma_deg: float | None, seed: int, outlier_fraction: float,
                         latency_s: float) -> tuple[list[Observation], NDArray[np.bool_]]:
-    """:func:`polnav.flightsim.sun_observations` (ephemeris sun, fast path) and its outlier mask."""
-    from polnav.flightsim import sun_observations
+    """:func:`polnav.sim.sun_observations` (ephemeris sun, fast path) and its outlier mask."""
+    from polnav.sim import sun_observations
 
     kw = {} if sigma_deg is None else {"sigma_deg": sigma_deg}
     res = sun_observations(flight, rate_hz, seed=seed, outlier_fraction=outlier_fraction, latency_s=latency_s, **kw)
@@ -86,7 +86,7 @@ def _flight_job(args: tuple) -> dict[str, Any]:
     (seed, kind, case, outlier_fraction, latency_s, duration_s, imu_rate_hz, sun_rate_hz, sun_sigma_deg,
      settle_s, nees_every, error_frame, flight_kwargs, filter_kwargs, airspeed, horizon_sigma_deg,
      horizon_terrain_deg) = args
-    from polnav.flightsim import roll_pitch_observations, simulate_flight
+    from polnav.sim import roll_pitch_observations, simulate_flight
 
     fl = simulate_flight(duration_s, imu_rate_hz, seed, **(flight_kwargs or {}))
     t = np.asarray(fl.t, dtype=np.float64)
@@ -148,15 +148,15 @@ def evaluate_flights(n_flights: int = 100, kinds: Sequence[str] = ("ekf", "ukf")
                      filter_kwargs: dict | None = None, airspeed: bool = False,
                      horizon_sigma_deg: float | None = None,
                      horizon_terrain_deg: float = 0.0) -> list[dict[str, Any]]:
-    """Monte Carlo over ``n_flights`` simulated flights (:func:`polnav.flightsim.simulate_flight`,
+    """Monte Carlo over ``n_flights`` simulated flights (:func:`polnav.sim.simulate_flight`,
     ``duration_s`` at ``imu_rate_hz``, seeds ``seed .. seed + n_flights - 1``, the same flights in
     every case and for every kind), for each case of ``cases`` (name, fraction of corrupted
-    camera observations, sun and horizon alike, latency in s of both). Sun observations: :func:`polnav.flightsim.sun_observations`
-    (ephemeris sun, ``sun_sigma_deg`` per tangent axis, default flightsim's compass sigma) at
+    camera observations, sun and horizon alike, latency in s of both). Sun observations: :func:`polnav.sim.sun_observations`
+    (ephemeris sun, ``sun_sigma_deg`` per tangent axis, default the simulator's compass sigma) at
     ``sun_rate_hz``; the filter gets the accelerometer too, and with ``airspeed`` the flight's
     (true, constant) airspeed ``speed_m_s`` for the centripetal compensation of the gravity
     direction (``run_filter(airspeed_m_s=)``); with ``horizon_sigma_deg`` the compass' horizon
-    roll/pitch too (:func:`polnav.flightsim.roll_pitch_observations`, at the camera rate, that
+    roll/pitch too (:func:`polnav.sim.roll_pitch_observations`, at the camera rate, that
     sigma each; what the compass gives with a clear sky and the horizon in view), plus with
     ``horizon_terrain_deg`` an error they do not report, correlated over 10 s (a skyline's:
     ``roll_pitch_observations(terrain_sigma_deg=)``). The filter is configured with the noise preset of the flight's IMU

@@ -27,7 +27,7 @@ def _rendered_flight_job(args: tuple) -> list[dict[str, Any]]:
     seed, kinds, duration_s, imu_rate_hz, camera_rate_hz, size, settle_s = args
     from polnav.camera.camera import Camera
     from polnav.camera.presets import default_fisheye_spec
-    from polnav.flightsim import rendered_observations, simulate_flight
+    from polnav.sim import rendered_observations, simulate_flight
 
     fl = simulate_flight(duration_s, imu_rate_hz, seed)
     obs = rendered_observations(fl, Camera(default_fisheye_spec(*size)), camera_rate_hz, seed=seed, blind=True)
@@ -52,7 +52,7 @@ def evaluate_rendered_flights(n_flights: int = 6, kinds: Sequence[str] = ("ekf",
                               seed: int = 0, workers: int = 2) -> list[dict[str, Any]]:
     """The full path: ``n_flights`` simulated flights whose camera frames (``size``, fisheye DoFP,
     8 bit, sensor noise, at ``camera_rate_hz``) are rendered and run through the whole compass
-    blind to the truth (:func:`polnav.flightsim.rendered_observations` with ``blind``: its own
+    blind to the truth (:func:`polnav.sim.rendered_observations` with ``blind``: its own
     horizon's roll/pitch for the sun/anti-sun choice), its sun vectors and horizon roll/pitch
     fused with the IMU by each filter ``kind``. Returns one dict per kind: heading / roll / pitch
     RMSE (deg) after ``settle_s``, frames, sun and horizon fixes, and the compass' median sun
