@@ -22,7 +22,9 @@ a linear average in the tangent space, where it is well defined:
   predicted ``R(q_hat).T r`` and sigma point ``i`` predicts the geodesic rotation from ``m`` to
   ``Exp(dtheta_i) m`` (see :func:`_vector_sigmas`: the model's own form, evaluated at the sigma
   points, makes the update overconfident when the attitude about the vector is poorly known);
-  ``z_mean_fn`` / ``residual_z``: the model's (wrapped angles);
+  ``z_mean_fn`` / ``residual_z``: the model's (wrapped angles); the vector model's points are
+  computed at once and ``hx`` looks its point up by value (so it does not depend on the order
+  in which filterpy calls it);
 - after each predict and update the mean error is injected into the nominal and reset to zero.
 
 The unscented transform is filterpy's formula, passed vectorized through its ``UT`` hook.
@@ -280,12 +282,14 @@ class UsqueUKF(NominalState):
         kf.residual_z = model.residual
         kf.z_mean = model.mean
         if model.kind == "vector":
-            # computed for all sigma points at once; filterpy calls hx on kf.sigmas_f in order
-            z, hs = _vector_sigmas(model, q, kf.sigmas_f[:, :3])
-            it = iter(hs)
+            # computed for all sigma points at once, then looked up by the point's attitude
+            # error: hx is a function of its argument, as filterpy documents it
+            att = kf.sigmas_f[:, :3]
+            z, hs = _vector_sigmas(model, q, att)
+            table = dict(zip(map(bytes, att), hs))
 
             def hx(s):
-                return next(it)
+                return table[s[:3].tobytes()]
         else:
             z = model.z
             predict = model.predict
