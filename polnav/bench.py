@@ -210,7 +210,7 @@ def _time_filter_calls(f: AttitudeFilter, sun_ned: NDArray, n: int, repeat: int,
     consistent measurement) with its tangent-plane covariance: for ``update_sun`` computing
     them is timed on its own and subtracted; for ``step`` they are computed before the timed
     loop, along the attitudes the constant rate will take the estimate through."""
-    from polnav.filter.quaternion import from_rotvec, multiply, rotate_inverse
+    from scipy.spatial.transform import Rotation
 
     gyro = np.array([0.01, -0.02, 0.03])
     acc = np.array([0.0, 0.0, -9.81])
@@ -219,7 +219,7 @@ def _time_filter_calls(f: AttitudeFilter, sun_ned: NDArray, n: int, repeat: int,
     f.update_gravity(acc, clock[0])  # start the gravity average
 
     def sun_measurement(q: NDArray) -> tuple[NDArray, NDArray]:
-        z = rotate_inverse(q, sun_ned)
+        z = Rotation.from_quat(q[[1, 2, 3, 0]]).inv().apply(sun_ned)
         return z, var * (np.eye(3) - np.outer(z, z))
 
     def predicts() -> None:
@@ -248,7 +248,8 @@ def _time_filter_calls(f: AttitudeFilter, sun_ned: NDArray, n: int, repeat: int,
     for k in range(max(1, repeat) + 1):  # the first run warms up
         w = np.linalg.solve(np.eye(3) + f.gyro_sensitivity, gyro - f.gyro_bias)  # the filter's rate
         steps = np.arange(1, n + 1)[:, None] * dt
-        q_ahead = multiply(f.q_nb, from_rotvec(w * steps))
+        ahead = Rotation.from_quat(f.q_nb[[1, 2, 3, 0]]) * Rotation.from_rotvec(w * steps)
+        q_ahead = ahead.as_quat()[:, [3, 0, 1, 2]]  # scipy is scalar-last
         meas = [sun_measurement(q) for q in q_ahead]
         t0 = time.perf_counter()
         for z, cov in meas:

@@ -23,7 +23,7 @@ if __package__ in (None, ""):  # run as ``python sims/broad.py``: the repository
 
 from polnav.errors import PolnavError
 from polnav.filter import run_filter
-from polnav.filter.quaternion import normalize, rotate_inverse
+from sims.quaternion import normalize, rotate_inverse
 from polnav.geometry import direction_ned
 from polnav.observations import SunObservation
 from polnav.sim import sun_observations_along
@@ -51,7 +51,7 @@ def sun_observations_from_truth(t: ArrayLike, q_nb: ArrayLike, sun_ned: ArrayLik
     finite (and, with ``half_fov_deg``, only where the sun is within that angle of the body's up
     axis ``-z``, an up-looking camera). The true body sun vector ``R_nb^T sun_ned`` is perturbed
     by independent Gaussian angles of ``sigma_deg`` along two tangent axes, the covariance
-    ``sigma^2 (I - z z^T)`` (:func:`polnav.sim.sun_observations_along`, ``draw="tangent"``).
+    ``sigma^2 (I - z z^T)`` (:func:`polnav.sim.sun_observations_along`).
     ``sun_ned`` defaults to elevation 40 deg, azimuth 120 deg. ``t_arrival = t + latency_s``."""
     t = np.asarray(t, dtype=np.float64)
     q = check_quats(q_nb, "q_nb")
@@ -68,7 +68,7 @@ def sun_observations_from_truth(t: ArrayLike, q_nb: ArrayLike, sun_ned: ArrayLik
     idx = idx[np.isfinite(q[idx]).all(axis=1)]
     s_body = rotate_inverse(normalize(q[idx]), sun)
     return list(sun_observations_along(t[idx], s_body, sun, sigma_deg, seed=seed, latency_s=latency_s,
-                                       half_fov_deg=half_fov_deg, draw="tangent"))
+                                       half_fov_deg=half_fov_deg))
 
 
 def _broad_polnav_job(args: tuple) -> dict[str, Any]:

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
 from polnav.filter import FilterHistory, run_filter
-from polnav.filter.quaternion import to_euler_zyx
+from sims.quaternion import to_euler_zyx
 from polnav.geometry import wrap_angle
 from polnav.observations import Observation
 from sims.metrics import attitude_error_vector, broad_error_angles, on_grid

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from polnav.errors import PolnavError
-from polnav.filter.quaternion import conjugate, from_rotvec, multiply, normalize, to_rotvec
+from sims.quaternion import conjugate, from_rotvec, multiply, normalize, to_rotvec
 
 __all__ = ["attitude_error_vector", "broad_error_angles", "broad_errors", "check_quats", "error_quat_earth",
            "on_grid", "remove_mean_heading_offset"]

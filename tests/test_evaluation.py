@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
 from polnav.filter import run_filter
-from polnav.filter.quaternion import multiply as quat_multiply
+from sims.quaternion import multiply as quat_multiply
 from sims.broad import sun_observations_from_truth
 from sims.broad_io import broad_quat_to_ned, load_broad_trial
 from sims.metrics import broad_error_angles, broad_errors, error_quat_earth, on_grid, remove_mean_heading_offset
