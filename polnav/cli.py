@@ -150,13 +150,13 @@ def _cmd_sun(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from polnav.camera.camera import Camera
     from polnav.camera.render import NoiseSpec
-    from polnav.scenario import Shot, make_sky, render_shot, write_shot
+    from polnav.io import read_camera
+    from polnav.sim.scenario import Shot, make_sky, render_shot, write_shot
     from polnav.timeconv import to_posix_seconds
 
     noise = NoiseSpec.parse(args.noise)
-    camera = Camera.from_file(args.camera)
+    camera = read_camera(args.camera)
     sky = make_sky(args.sky, args.dop_max, args.clouds, args.seed)
     shot = Shot(float(to_posix_seconds(args.time)), args.lat, args.lon, args.alt, args.roll, args.pitch, args.yaw)
     rendered, truth = render_shot(camera, shot, sky, noise, args.exposure, rng=args.seed)
@@ -169,13 +169,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_estimate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from polnav.camera.camera import Camera
-    from polnav.estimate import Ephemeris, estimate_frames
+    from polnav.compass.exposure import Ephemeris
+    from polnav.estimate import estimate_frames
+    from polnav.io import read_camera
 
     place = (args.time, args.lat, args.lon)
     if any(x is not None for x in place) and not all(x is not None for x in place):
         raise PolnavError("--time, --lat and --lon go together (all three for a heading, or none)")
-    camera = Camera.from_file(args.camera)
+    camera = read_camera(args.camera)
     eph = Ephemeris.at(args.time, args.lat, args.lon, args.alt) if args.time is not None else None
     prior = None if args.prior_sun_camera is None else np.asarray(args.prior_sun_camera, float)
     records = estimate_frames(camera, args.frames, ephemeris=eph, roll_rad=np.deg2rad(args.roll),

@@ -2,7 +2,7 @@
 
 The main job on an embedded default, no hardware needed:
 
-1. a flight from :func:`polnav.flightsim.simulate_flight` (Le Creusot, the thesis' site, on a
+1. a flight from :func:`polnav.sim.simulate_flight` (Le Creusot, the thesis' site, on a
    July morning: straight legs and coordinated turns banked up to 45 deg), with the samples of
    an ICM-42688-P IMU shaken by airframe vibration;
 2. camera frames at ``camera_rate_hz`` rendered by the default fisheye DoFP camera under a
@@ -28,6 +28,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from polnav.camera.camera import Camera
 from polnav.camera.inverse import stokes_image
@@ -37,12 +38,11 @@ from polnav.errors import PolnavError
 from polnav.compass.exposure import CompassFix, Ephemeris
 from polnav.estimate import fix_record
 from polnav.filter import AttitudeFilter
-from polnav.filter import quaternion as quat
-from polnav.geometry import wrap_angle_deg
+from polnav.geometry import matrix_to_euler_zyx, wrap_angle_deg
 from polnav.pipeline import CompassStage, FrameEvent, Pipeline, gravity_block, imu_samples
-from polnav.flightsim import simulate_flight
-from polnav.io.camera_file import save_camera
-from polnav.scenario import Shot, render_shot, write_shot
+from polnav.sim import simulate_flight
+from polnav.io import read_camera, write_camera
+from polnav.sim.scenario import Shot, render_shot, write_shot
 from polnav.sky.rayleigh import RayleighSky
 
 __all__ = ["run_demo"]
@@ -66,9 +66,9 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
     if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1):
         raise PolnavError(f"the demo needs at least one frame, got {n_frames!r}")
     out = Path(out_dir)
-    camera = Camera.from_file(camera_path) if camera_path else Camera(default_fisheye_spec(1224, 1024))
+    camera = read_camera(camera_path) if camera_path else Camera(default_fisheye_spec(1224, 1024))
     out.mkdir(parents=True, exist_ok=True)
-    save_camera(camera.spec, out / "camera.json")
+    write_camera(camera.spec, out / "camera.json")
     flight = simulate_flight(max(duration, 2.0 / DEMO_IMU_RATE_HZ), DEMO_IMU_RATE_HZ, seed)
     times = np.arange(0.0, duration - 1e-9, 1.0 / DEMO_CAMERA_RATE_HZ)
     sun_ned, elev = flight.sun_ned_at(times)
@@ -116,7 +116,7 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
     pipe = Pipeline(filt, compass=stage, gravity_every=gravity_block(flight.t, 50.0))
     hist = pipe.run(imu_samples(flight.t, flight.gyro_meas, flight.acc_meas), camera_frames())
     q_true = flight.q_at(hist.t)
-    e_true = np.rad2deg(np.column_stack(quat.to_euler_zyx(q_true)))
+    e_true = np.rad2deg(np.column_stack(matrix_to_euler_zyx(Rotation.from_quat(q_true, scalar_first=True).as_matrix())))
     err = wrap_angle_deg(hist.euler_deg - e_true)
     settle = min(DEMO_SETTLE_S, duration / 2)
     m = hist.t >= settle

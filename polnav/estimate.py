@@ -80,12 +80,3 @@ def estimate_frames(camera: Camera, frames: list[str], **kwargs: Any) -> list[di
         out.append({"frame": str(f), **rec})
     return out
 
-
-# --- TEMPORARY during the reshape (removed when bench and sim are switched to the compass) ---
-from polnav.compass.exposure import Ephemeris  # noqa: E402,F401
-
-
-def observe(camera: Camera, frames: list[np.ndarray], **kwargs: Any) -> dict[str, Any]:
-    kwargs.setdefault("roll_rad", 0.0)
-    kwargs.setdefault("pitch_rad", 0.0)
-    return fix_record(observe_exposure(camera, frames, **kwargs))

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from polnav.camera.presets import default_fisheye_spec
-from polnav.camera.spec import PolarizerSpec
+from polnav.camera import PolarizerSpec
 from polnav.cli import build_parser, main
 from polnav.geometry import euler_zyx_to_matrix
-from polnav.io.camera_file import save_camera
+from polnav.io import write_camera
 from polnav.io.frames import read_frame
 from polnav.sun import solar_position
 
@@ -25,7 +25,7 @@ RENDER = ["--time", "2012-07-05T11:00:00+01:00", "--lat", "66", "--lon", "18",
 @pytest.fixture
 def small_camera(tmp_path):
     path = tmp_path / "cam.json"
-    save_camera(default_fisheye_spec(612, 512), path)
+    write_camera(default_fisheye_spec(612, 512), path)
     return path
 
 
@@ -116,7 +116,7 @@ def test_render_a_stack_camera_writes_one_file_per_angle(tmp_path, capsys):
     cam = tmp_path / "stack.json"
     spec = replace(default_fisheye_spec(612, 512), bit_depth=12,
                    polarizer=PolarizerSpec(layout="stack", pattern_deg=None, angles_deg=(0.0, 60.0, 120.0)))
-    save_camera(spec, cam)
+    write_camera(spec, cam)
     code, out, _ = run(["render", "--camera", str(cam), *RENDER, "--sky", "berry", "--clouds", "0.3",
                         "--noise", "gaussian:0,0.0001", "--out", str(tmp_path / "s.png")], capsys)
     assert code == 0
@@ -149,7 +149,7 @@ def test_render_a_catadioptric_camera_file(tmp_path, capsys):
     from polnav.camera.presets import default_catadioptric_spec
 
     cam = tmp_path / "cata.json"
-    save_camera(default_catadioptric_spec(128, 128), cam)
+    write_camera(default_catadioptric_spec(128, 128), cam)
     code, _, _ = run(["render", "--camera", str(cam), *RENDER, "--noise", "none", "--out", str(tmp_path / "m.png"),
                       "--truth", str(tmp_path / "m.json")], capsys)
     assert code == 0

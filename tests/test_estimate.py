@@ -12,7 +12,7 @@ from polnav.camera.render import NoiseSpec, Scene, render_frames
 from polnav.cli import main
 from polnav.compass.ambiguity import resolve_sun, up_in_camera
 from polnav.geometry import R_BODY_CAMERA_UP, direction_ned, euler_zyx_to_matrix
-from polnav.io.camera_file import save_camera
+from polnav.io import write_camera
 from polnav.io.frames import write_frame
 from polnav.sky.rayleigh import RayleighSky
 
@@ -45,7 +45,7 @@ def test_brightness_picks_the_sun_when_nothing_else_can():
 def rendered(tmp_path_factory):
     d = tmp_path_factory.mktemp("est")
     spec = default_fisheye_spec(612, 512, bit_depth=12)
-    save_camera(spec, d / "cam.json")
+    write_camera(spec, d / "cam.json")
     cam = Camera(spec)
     from polnav.sun import solar_position
 
@@ -105,7 +105,7 @@ def test_estimate_works_unchanged_for_the_catadioptric_sensor(tmp_path, capsys):
     from polnav.camera.presets import default_catadioptric_spec
 
     spec = default_catadioptric_spec(384, 384, bit_depth=12)
-    save_camera(spec, tmp_path / "cata.json")
+    write_camera(spec, tmp_path / "cata.json")
     argv = ["--time", "2012-07-03T11:00:00Z", "--lat", "46.8", "--lon", "4.42", "--roll", "5", "--pitch", "-3"]
     code, out, _ = run(["render", "--camera", str(tmp_path / "cata.json"), *argv, "--yaw", "40",
                         "--out", str(tmp_path / "c.png")], capsys)

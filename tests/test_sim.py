@@ -349,7 +349,7 @@ def test_rendered_observations_agree_with_truth():
         assert err < 5 * sigma + 0.02 * DEG, (np.rad2deg(err), np.rad2deg(sigma))
 
 
-def test_sun_observations_along_draws():
+def test_sun_observations_along_draws_the_tangent_error():
     """The isotropic tangent error of sigma per axis, the fov cut and the shapes."""
     rng = np.random.default_rng(0)
     s = rng.standard_normal((4000, 3))
@@ -368,7 +368,7 @@ def test_sun_observations_along_draws():
         assert np.allclose(np.einsum("nij,nj->ni", np.array([o.cov for o in obs]), z), 0.0, atol=1e-15)
     narrow = sun_observations_along(t, s, ref, 0.5, half_fov_deg=30.0)
     assert 0 < len(narrow) < len(s) and np.all(-narrow.truth[:, 2] >= np.cos(30.0 * DEG))
-    for bad in ({"draw": "polar"}, {"seed": "x"}, {"sigma_deg": -1.0}, {"half_fov_deg": 200.0}):
+    for bad in ({"seed": "x"}, {"sigma_deg": -1.0}, {"half_fov_deg": 200.0}):
         with pytest.raises(PolnavError):
             sun_observations_along(t, s, ref, **({"sigma_deg": 0.5} | bad))
     with pytest.raises(PolnavError, match="sun_body"):

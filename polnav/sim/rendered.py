@@ -7,15 +7,19 @@ from typing import Any
 
 import numpy as np
 
+from polnav.camera.camera import Camera
+from polnav.camera.render import NoiseSpec, Scene, render_frames
+from polnav.compass.exposure import Ephemeris, observe_exposure
 from polnav.errors import PolnavError
 from polnav.sim._checks import number
 from polnav.sim.flight import Flight
 from polnav.sim.records import SimObservations, common_args, frame_times
+from polnav.sky.rayleigh import RayleighSky
 
 __all__ = ["rendered_observations"]
 
 
-def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *, sky: Any = None,
+def rendered_observations(flight: Flight, camera: Camera, rate_hz: float = 10.0, *, sky: Any = None,
                           noise: Any = None, seed: int = 0, max_frames: int | None = None,
                           latency_s: float = 0.0, t0_s: float = 0.0, outlier_sigmas: float = 5.0,
                           blind: bool = False,
@@ -23,27 +27,17 @@ def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *,
     """Full-path ``sun`` observations: each exposure at ``t0_s + k / rate_hz`` (the first
     ``max_frames``) rendered at the true attitude (:func:`polnav.camera.render.render_frames`,
     ``sky`` default a clear :class:`~polnav.sky.rayleigh.RayleighSky`, ``noise`` default
-    ``NoiseSpec("sensor")``) and run through the compass (:func:`polnav.estimate.observe`) with
-    the ephemeris and the true roll/pitch (as the attitude filter would supply them), or with
-    ``blind`` its own horizon's (:func:`polnav.estimate.observe` with ``roll_rad=None``).
+    ``NoiseSpec("sensor")``) and run through the compass
+    (:func:`polnav.compass.exposure.observe_exposure`) with the ephemeris and the true roll/pitch
+    (as the attitude filter would supply them), or with ``blind`` its own horizon's.
 
-    Each fix gives ``z = sun_body`` with ``cov = R_body_camera C_camera R_body_camera^T``
-    (the record's ``sun_cov_camera``, rank 2) and ``ref`` the ephemeris sun. Frames with no
+    Each fix gives its :class:`~polnav.observations.SunObservation` (``sun_body`` with
+    ``R_body_camera C_camera R_body_camera^T``, rank 2, and the ephemeris sun). Frames with no
     fix, or whose sun/anti-sun choice stayed ambiguous, are skipped and counted
     (``.skipped``, ``.reasons``). ``.outlier`` marks fixes off by more than ``outlier_sigmas``
     of their own sigma (``sqrt(trace(cov) / 2)``). ``.horizon``: the horizon's roll/pitch
     observations where it was found. ``progress(done, total)`` after each frame.
     """
-    from polnav.camera.camera import Camera
-    from polnav.camera.render import NoiseSpec, Scene, render_frames
-    from polnav.estimate import (
-        Ephemeris,
-        observe,
-        roll_pitch_observation,
-        sun_observation,
-    )
-    from polnav.sky.rayleigh import RayleighSky
-
     if not isinstance(camera, Camera):
         raise PolnavError(f"camera must be a polnav Camera, got {type(camera).__name__}")
     _, _, lat = common_args(1.0, 0.0, latency_s, seed)
@@ -64,16 +58,16 @@ def rendered_observations(flight: Flight, camera: Any, rate_hz: float = 10.0, *,
     for i in range(len(t)):  # one render + compass per frame: the expensive part, not vectorizable
         rendered = render_frames(camera, Scene(sky, s_ned[i], R_all[i]), noise, rng=rng)
         rp = (None, None) if blind else (float(eul[i, 0]), float(eul[i, 1]))
-        rec = observe(camera, rendered.frames, ephemeris=Ephemeris(s_ned[i], float(elev[i])),
-                      roll_rad=rp[0], pitch_rad=rp[1])
+        fix = observe_exposure(camera, rendered.frames, ephemeris=Ephemeris(s_ned[i], float(elev[i])),
+                               roll_rad=rp[0], pitch_rad=rp[1])
         if progress is not None:
             progress(i + 1, len(t))
-        h = roll_pitch_observation(rec, float(t[i]), float(t[i]) + lat)
+        h = fix.roll_pitch_observation(float(t[i]), float(t[i]) + lat)
         if h is not None:
             horizon.append(h)
-        o = sun_observation(rec, camera, float(t[i]), s_ned[i], float(t[i]) + lat)
+        o = fix.sun_observation(float(t[i]), float(t[i]) + lat)
         if o is None:
-            why = rec["reason"] or ("ambiguous sun/anti-sun" if rec["valid"] else "no fix")
+            why = fix.reason or ("ambiguous sun/anti-sun" if fix.valid else "no fix")
             reasons[why] = reasons.get(why, 0) + 1
             continue
         s_true = R_all[i].T @ s_ned[i]
