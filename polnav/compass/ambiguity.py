@@ -25,6 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 from polnav.camera.inverse import StokesImage
 from polnav.geometry import euler_zyx_to_matrix
 
+__all__ = ["SunChoice", "brightness_contrast", "resolve_sun", "up_in_camera"]
+
 
 @dataclass(frozen=True)
 class SunChoice:

@@ -19,6 +19,8 @@ from numpy.typing import ArrayLike, NDArray
 from polnav.errors import PolnavError
 from polnav.geometry import euler_zyx_to_matrix
 
+__all__ = ["MIN_HORIZONTAL", "NIGHT_ELEVATION_DEG", "HeadingFix", "heading_from_sun"]
+
 #: Below this sun elevation (civil twilight ends) there is no sun to steer by.
 NIGHT_ELEVATION_DEG = -6.0
 #: A levelled sun closer to the vertical than this (radians, as sin) gives no heading at all.
