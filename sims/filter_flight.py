@@ -1,7 +1,7 @@
 """One simulated UAV flight for the attitude filter: its summary, IMU and observation figures,
 and (with matplotlib) a PNG of the attitude truth and the gyro in logs/sims/.
 
-Run: python sims/filter_flight.py [--duration 60] [--rate 400] [--seed 0] [--imu icm42688p|bmi088]
+Run: python sims/filter_flight.py [--duration 60] [--rate 400] [--seed 0] [--imu icm-42688-p|bmi088]
                                   [--camera-rate 10] [--rendered N]
 (``--rendered N`` also renders the first N camera frames at 306x256 through the compass.)
 """
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from polnav.flightsim import (
-    IMU_PRESETS,
+from polnav.imu import IMU_DATASHEETS, imu_datasheet
+from polnav.sim import (
     heading_observations,
     rendered_observations,
     simulate_flight,
@@ -66,13 +66,13 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=400.0, help="IMU rate, Hz")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--imu", choices=sorted(IMU_PRESETS), default="icm42688p")
+    ap.add_argument("--imu", choices=sorted(IMU_DATASHEETS), default="icm-42688-p")
     ap.add_argument("--camera-rate", type=float, default=10.0, help="camera rate, Hz")
     ap.add_argument("--rendered", type=int, default=0, help="render this many frames through the compass")
     args = ap.parse_args()
 
     t0 = time.perf_counter()
-    flight = simulate_flight(args.duration, args.rate, args.seed, imu=IMU_PRESETS[args.imu])
+    flight = simulate_flight(args.duration, args.rate, args.seed, imu=imu_datasheet(args.imu))
     t_sim = time.perf_counter() - t0
     summary = flight.summary()
     print(f"flight: {summary['duration_s']:.1f} s, {summary['samples']} IMU samples at {summary['imu_rate_hz']:g} Hz "
