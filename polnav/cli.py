@@ -123,10 +123,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", metavar="CAMERA.json", help="camera file (default: built-in fisheye DoFP, 1224x1024)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
 
-    p = sub.add_parser("bench", help="measure throughput and accuracy: sun, rendering, Stokes, mirror calibration, compass, filter",
-                       description="Benchmarks on this machine; prints the figures the README quotes.")
+    p = sub.add_parser("bench", help="measure speed on this computer: sun, rendering, Stokes, compass, filter step",
+                       description="Quick benchmarks of what runs on a companion computer (about a minute). The long "
+                                   "accuracy benchmarks (BROAD, the flight Monte Carlo, the compass and mirror "
+                                   "calibration benches) are scripts in sims/.")
     p.add_argument("what", nargs="*", type=_bench_name, metavar="NAME",
-                   help="which benchmarks: sun, render, stokes, calibration, compass, filter (default: all)")
+                   help="which benchmarks: sun, render, stokes, compass, filter (default: all)")
     p.add_argument("--repeat", type=int, default=5, metavar="N", help="timed repetitions, best is reported (default 5)")
     return parser
 
