@@ -482,7 +482,7 @@ def test_vector_update_consistent_with_a_wide_uncertainty_about_the_sun_axis():
         model = VectorModel(mm, SUN_NED, sn**2 * (np.eye(3) - np.outer(mm, mm) / (mm @ mm)))
         if len(nees["ukf"]) == 0:  # noise-free: the measured value is the sigma function at the truth
             exact = VectorModel(m, SUN_NED, sn**2 * np.eye(3))
-            z, hs = _vector_sigmas(exact, qh, np.vstack([d, np.zeros(3)]))
+            z, hs = -exact.predict(qh), _vector_sigmas(exact, np.vstack([d, np.zeros(3)]))
             assert np.allclose(hs[0], z, atol=1e-12) and np.allclose(hs[1], 0.0)
         for kind, be in (("ekf", ErrorStateEKF(DEFAULT_IMU)), ("ukf", UsqueUKF(DEFAULT_IMU))):
             be.reset(qh, np.zeros(3), P)

@@ -23,17 +23,18 @@ import math
 import numpy as np
 
 from polnav.errors import PolnavError
-from polnav.filter.backend import corrected_rate_s, sensitivity_of
+from polnav.filter.backend import sensitivity_of
 from polnav.filter.checks import time_s, vec3
 from polnav.filter.config import FilterConfig
 from polnav.filter.delay import DelayBuffer, next_gyro, replay
 from polnav.filter.ekf import ErrorStateEKF
-from polnav.filter.gating import Gating, new_health, realign_target
-from polnav.filter.gravity import GravityAverager, block_model, block_sigma, centripetal
+from polnav.filter.gating import Gating, new_health
+from polnav.filter.gravity import GravityAverager
+from polnav.filter.gravity_fusion import GravityFusion
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.initializer import Initializer
-from polnav.filter.models import DOWN_NED, VectorModel, gravity_model, heading_model, roll_pitch_model
+from polnav.filter.models import DOWN_NED, VectorModel, heading_model, roll_pitch_model
 from polnav.filter.quaternion import euler_zyx_s, mul_s, rotate_inverse_s
 from polnav.filter.ukf import UsqueUKF
 from polnav.observations import (
@@ -54,7 +55,7 @@ _CAMERA_KINDS = frozenset(("sun", "heading", "roll_pitch"))
 MAX_AHEAD_S = 0.1
 
 
-class AttitudeFilter:
+class AttitudeFilter(GravityFusion):
     """Attitude (``q_nb``), gyro bias and sensitivity from gyro samples and observations.
 
     ``AttitudeFilter(kind, config=None, **overrides)``: ``kind`` ``"ekf"`` or ``"ukf"``;
@@ -251,104 +252,6 @@ class AttitudeFilter:
         """Fuse roll and pitch (ZYX, rad; e.g. from the horizon) with their 2x2 covariance."""
         return self._fuse("roll_pitch", roll_pitch_model(roll_rad, pitch_rad, cov), t)
 
-    def update_gravity(self, acc_m_s2, t: float | None = None, sigma_rad: float | None = None,
-                       airspeed_m_s: float | None = None) -> bool:
-        """Fuse the accelerometer's gravity direction (body specific force, m/s^2) with the
-        adaptive noise of :mod:`polnav.filter.gravity` (``sigma_rad``: its base, default
-        ``gravity_sigma_rad``; block mode only). Samples far from 1 g are skipped (counted,
-        returns False). ``airspeed_m_s``: the speed (m/s, >= 0) along body x for the
-        centripetal compensation, with the rate and bias of the sample's own time."""
-        a = vec3(acc_m_s2, "acc_m_s2")
-        V = None
-        if airspeed_m_s is not None:
-            try:
-                V = float(airspeed_m_s)
-            except (TypeError, ValueError):
-                raise PolnavError(f"airspeed_m_s must be a number of m/s, got {airspeed_m_s!r}") from None
-            if not (math.isfinite(V) and V >= 0):
-                raise PolnavError(f"airspeed_m_s must be a finite number >= 0, got {airspeed_m_s!r}")
-        cfg = self.config
-        if self.gravity_mode == "inertial" and self.initialized and self._t is not None:
-            if sigma_rad is not None:
-                raise PolnavError("update_gravity: sigma_rad is not used with gravity_mode='inertial'")
-            if float(a @ a) == 0:
-                self._health["gravity_skipped"] += 1
-                return False
-            return self._at_time("gravity", t, lambda: self._acc_step(a, V))
-        base = cfg.gravity_sigma_rad if sigma_rad is None else float(sigma_rad)
-        if not (math.isfinite(base) and base > 0):
-            raise PolnavError(f"gravity sigma_rad must be a finite number > 0, got {sigma_rad!r}")
-        if V is not None:
-            if self.initialized:
-                return self._at_time("gravity", t, lambda: self._gravity_block_step(a, V, base))
-            m = self._block_model(a, V, base)
-        else:
-            n = float(np.linalg.norm(a))
-            g = self._g
-            dev = abs(n - g) / g
-            # the measured rate (not bias-corrected: a sample's noise must not depend on when a
-            # late observation is fused)
-            w = self._last_gyro
-            rate = math.sqrt(float(w[0]) ** 2 + float(w[1]) ** 2 + float(w[2]) ** 2)
-            ok = n != 0 and dev <= cfg.gravity_max_dev_g
-            m = gravity_model(a, block_sigma(cfg, base, dev, rate)) if ok else None
-        if m is None:
-            self._health["gravity_skipped"] += 1
-            return False
-        tt = self._t if t is None else time_s(t)
-        if tt is not None:
-            self._last_down = (tt, m.m)
-        return self._fuse("gravity", m, t)
-
-    def _block_model(self, a: np.ndarray, V: float, base: float):
-        be = self._be
-        return block_model(self.config, a, V, base, centripetal(self.config, V, self._last_gyro, be.b, be.c, be.P))
-
-    def _gravity_block_step(self, a: np.ndarray, V: float, base: float) -> bool:
-        """Block mode with an airspeed, at the current state: compensate, fuse, and record a
-        ``("gacc", a, V, base)`` event, which a replay rebuilds with the replayed rate and bias."""
-        m = self._block_model(a, V, base)
-        accepted = False
-        if m is None:
-            if not self._replaying:
-                self._health["gravity_skipped"] += 1
-        else:
-            self._last_down = (self._t, m.m)
-            accepted = self._fuse_now("gravity", m, record=False)
-        self._push_event(self._t, ("gacc", a, V, base))
-        return accepted
-
-    def _acc_step(self, a: np.ndarray, V: float | None = None) -> bool:
-        """Inertial mode: add the sample ``a`` (body, now; with an airspeed ``V`` minus the
-        centripetal force of now) to the average and fuse the average when due; records an
-        ``("acc", a, V)`` event. Returns whether a fusion happened and was accepted."""
-        cfg, be, grav = self.config, self._be, self._grav
-        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
-        if V is None:  # the turn term's speed: the implied one, no compensation
-            v_turn, v_comp = cfg.gravity_implied_speed_m_s, 0.0
-        else:
-            cen, _, _ = centripetal(cfg, V, self._last_gyro, be.b, be.c, be.P)
-            ay, az = ay - cen[1], az - cen[2]
-            v_turn, v_comp = cfg.gravity_airspeed_sigma_m_s, V
-        rate0 = corrected_rate_s(self._last_gyro, be.b, be.c) if grav.state is None else None
-        t = self._t
-        grav.add((ax, ay, az), t, rate0, v_turn, v_comp)
-        if not self._replaying:
-            self._health["gravity_samples"] += 1
-        accepted = False
-        if grav.due(t):
-            comp = centripetal(cfg, 0.0, self._last_gyro, be.b, be.c, be.P)[2] if grav.state.v_comp > 0 else 0.0
-            res = grav.variance(be.P[3:6, 3:6], comp)
-            if res is None:
-                if not self._replaying:
-                    self._health["gravity_skipped"] += 1
-            else:
-                m = gravity_model(np.array(grav.state.mean), math.sqrt(res[0]))
-                self._last_down = (t, m.m)
-                accepted = self._fuse_now("gravity", m, record=False)
-        self._push_event(t, ("acc", a, V))
-        return accepted
-
     def update(self, obs: Observation) -> bool:
         """Fuse a typed observation (:mod:`polnav.observations`) at its own time ``obs.t``."""
         if isinstance(obs, SunObservation):
@@ -445,7 +348,7 @@ class AttitudeFilter:
         gating.count(self._health, kind, ratio, accepted)
         if self.history_every > 0:
             self.history.record_innovation(self._t, kind, y, S, nis, ratio, accepted)
-        qn = gating.after(kind, accepted, be.q, lambda: realign_target(model, be.q, self._down_body()))
+        qn = gating.after(kind, accepted, be.q, model, self._down_body)
         if qn is not None:
             self._realign(qn)
         return accepted

@@ -13,9 +13,9 @@ from polnav.errors import PolnavError
 __all__ = ["time_s", "vec3"]
 
 
-def vec3(v, label: str) -> NDArray[np.float64]:
-    """``v`` as a finite float64 array of shape (3,) (as given when it is one); errors name
-    ``label``."""
+def vec3(v, label: str, *, finite: bool = True) -> NDArray[np.float64]:
+    """``v`` as a float64 array of shape (3,) (as given when it is one), finite unless
+    ``finite=False`` (for a caller that checks a norm of it anyway); errors name ``label``."""
     if type(v) is not np.ndarray or v.dtype != np.float64:
         try:
             v = np.asarray(v, dtype=np.float64)
@@ -23,6 +23,8 @@ def vec3(v, label: str) -> NDArray[np.float64]:
             raise PolnavError(f"{label} must be a 3-vector of numbers, got {v!r}") from None
     if v.shape != (3,):
         raise PolnavError(f"{label} must be a 3-vector, got shape {v.shape}")
+    if not finite:
+        return v
     x, y, z = v.tolist()
     # x - x is 0.0 for a finite x and NaN for an infinite or NaN one
     if (x - x) + (y - y) + (z - z) != 0.0:

@@ -18,14 +18,10 @@ and ``Q`` from :meth:`polnav.filter.imu_noise.ImuNoise.discrete_q`. After each u
 error ``dtheta`` is injected into ``q_hat`` (and ``dbias`` into ``b_hat``) and reset to zero;
 the covariance reset Jacobian ``I - [dtheta/2]x`` is taken as the identity.
 
-Why filterpy's linear ``KalmanFilter`` and not its ``ExtendedKalmanFilter``: the error state is
-zero at every update, so the EKF's ``h(x)`` and ``H(x)`` are only ever evaluated at ``x = 0``
-(they are ``h(q_hat)`` and the model's Jacobian there, which the models compute), and the
-error-state update *is* the linear update ``x = K (z - h(q_hat))`` with ``H``, as filterpy's
-``KalmanFilter.update(y, R, H)`` does it (Joseph form) with the wrapped residual ``y`` as the
-measurement. The linear filter also has an ``inv`` hook, which here is the closed-form inverse
-of the 1x1 and 2x2 innovation covariances: ``ExtendedKalmanFilter`` calls ``scipy.linalg.inv``,
-8 us of a 2x2 on this machine, a sixth of the whole step.
+filterpy's linear ``KalmanFilter`` rather than its ``ExtendedKalmanFilter``: the error state is
+zero at every update, so the error-state update is the linear update ``x = K (z - h(q_hat))``
+with ``H`` (``KalmanFilter.update(y, R, H)``, Joseph form); its ``inv`` hook takes the
+closed-form inverse of the small innovation covariance (docs/filter.md).
 """
 
 from __future__ import annotations

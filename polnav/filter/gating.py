@@ -76,14 +76,15 @@ class Gating:
 
     @staticmethod
     def count(health: dict, kind: str, ratio: float, accepted: bool) -> None:
+        """Count an update of ``kind`` in ``health`` and keep its test ratio."""
         k_ratio, k_acc, k_rej = _KEYS[kind]
         health[k_ratio] = ratio
         health[k_acc if accepted else k_rej] += 1
 
-    def after(self, kind: str, accepted: bool, q, target) -> tuple | None:
+    def after(self, kind: str, accepted: bool, q, model, down_body) -> tuple | None:
         """Follow the run of rejections of ``kind``; returns the attitude to realign to, or
-        ``None``. ``q``: the estimate; ``target()``: the attitude the observation implies (called
-        only near the end of a run, :func:`realign_target`)."""
+        ``None``. ``q``: the estimate; ``model``: the observation's; ``down_body()``: down in
+        body for a vector observation's TRIAD (called only near the end of a run)."""
         cons = self.consecutive
         if kind not in cons:
             return None
@@ -96,7 +97,7 @@ class Gating:
         n = self.realign_after
         if n <= 0 or cons[kind] < n - 1:
             return None
-        qn = target()
+        qn = realign_target(model, q, None if isinstance(model, EulerModel) else down_body())
         if qn is None:
             return None
         d = mul_s(conjugate_s(q), qn)  # the correction, body frame: q_hat (x) d = qn

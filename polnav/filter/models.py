@@ -62,7 +62,7 @@ def tangent_s(m):
 
 def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
     """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``."""
-    x, y, z = vec3(v, f"{model}: {what}").tolist()
+    x, y, z = vec3(v, f"{model}: {what}", finite=False).tolist()
     n = math.sqrt(x * x + y * y + z * z)
     if not math.isfinite(n):
         raise PolnavError(f"{model}: {what} must be finite, got {[x, y, z]}")

@@ -22,9 +22,8 @@ a linear average in the tangent space, where it is well defined:
   predicted ``R(q_hat).T r`` and sigma point ``i`` predicts the geodesic rotation from ``m`` to
   ``Exp(dtheta_i) m`` (see :func:`_vector_sigmas`: the model's own form, evaluated at the sigma
   points, makes the update overconfident when the attitude about the vector is poorly known);
-  ``z_mean_fn`` / ``residual_z``: the model's (wrapped angles); the vector model's points are
-  computed at once and ``hx`` looks its point up by value (so it does not depend on the order
-  in which filterpy calls it);
+  ``z_mean_fn`` / ``residual_z``: the model's (wrapped angles); ``hx`` maps all the sigma
+  points at once (:meth:`_Ukf.update`, filterpy's update with a vectorized ``hx``);
 - after each predict and update the mean error is injected into the nominal and reset to zero.
 
 The unscented transform is filterpy's formula, passed vectorized through its ``UT`` hook.
@@ -138,21 +137,19 @@ def _process_rotvec(dq_conj, a, v):
     return _log_columns(np.einsum("ijk,jn,kn->in", _HAMILTON, left @ _exp_columns(a), _exp_columns(v)))
 
 
-def _vector_sigmas(model, q, dth):
+def _vector_sigmas(model, dth):
     """A vector measurement (:class:`~polnav.filter.models.VectorModel`) for the sigma points
     ``dth`` (k x 3), anchored at the measured direction ``m``.
 
-    Returns ``(z, hs)``: the measured value ``z``, the geodesic rotation from ``m`` to the
-    predicted ``h = R(q_hat).T r`` (``= -model.predict(q_hat)``, exactly), and per sigma point
-    the geodesic rotation from ``m`` to ``Exp(dtheta_i) m``, both in the tangent basis
-    ``T = [t1, t2]`` of ``m``. The truth ``q_hat (x) Exp(dtheta)`` satisfies ``z = hs(dtheta)``
+    Returns per sigma point the geodesic rotation from ``m`` to ``Exp(dtheta_i) m`` in the
+    tangent basis ``T = [t1, t2]`` of ``m``; the measured value is the geodesic rotation from
+    ``m`` to the predicted ``h = R(q_hat).T r``, ``-model.predict(q_hat)`` exactly. The truth ``q_hat (x) Exp(dtheta)`` satisfies ``z = hs(dtheta)``
     up to the noise, the same as the model's ``0 = h(q_hat (x) Exp(dtheta))``, but the function
     of ``dtheta`` is invariant under rotations about the *measured* direction (the direction the
     measurement cannot observe, at the truth), not about the *predicted* one: evaluated at the
     sigma points, the model's form would tilt the unobservable axis by the innovation angle
     and, with a wide uncertainty about the sun axis, leak it into the observed components (an
     overconfident update). To first order both are ``T.T dtheta``, the EKF's."""
-    z = -np.asarray(model.predict(q), dtype=np.float64)
     B = np.empty((3, 3))
     B[:, :2] = model.T
     B[:, 2] = model.m
@@ -175,7 +172,7 @@ def _vector_sigmas(model, q, dth):
     hs = np.empty((a.shape[0], 2))
     hs[:, 0] = -v2 * k
     hs[:, 1] = v1 * k
-    return z, hs
+    return hs
 
 
 class _Points(MerweScaledSigmaPoints):
@@ -210,6 +207,24 @@ class _Ukf(UnscentedKalmanFilter):
                                                       self.x_mean, self.residual_x)
         self.x_prior = np.copy(self.x)
         self.P_prior = np.copy(self.P)
+
+    def update(self, z, R=None, UT=None, hx=None, **hx_args) -> None:
+        """filterpy's update (the same formulas in the same order), with ``hx`` given the whole
+        (points x n) array of sigma points and returning the (points x dim_z) predictions, as
+        ``fx`` is in :meth:`compute_process_sigmas`: filterpy calls ``hx`` once per point, and
+        the vector models are computed for all the points in one numpy pass. ``R`` is required."""
+        self.sigmas_h = np.atleast_2d((hx or self.hx)(self.sigmas_f, **hx_args))
+        zp, self.S = (UT or _unscented_transform)(self.sigmas_h, self.Wm, self.Wc, R, self.z_mean, self.residual_z)
+        self.SI = self.inv(self.S)
+        Pxz = self.cross_variance(self.x, zp, self.sigmas_f, self.sigmas_h)
+        self.K = np.dot(Pxz, self.SI)
+        self.y = self.residual_z(z, zp)
+        self.x = self.state_add(self.x, np.dot(self.K, self.y))
+        self.P = self.P - np.dot(self.K, np.dot(self.S, self.K.T))
+        self.z = np.array(z, copy=True)
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
+        self._log_likelihood = self._likelihood = self._mahalanobis = None
 
     def cross_variance(self, x, z, sigmas_f, sigmas_h):
         dx = self.residual_x(sigmas_f, x)
@@ -282,21 +297,17 @@ class UsqueUKF(NominalState):
         kf.residual_z = model.residual
         kf.z_mean = model.mean
         if model.kind == "vector":
-            # computed for all sigma points at once, then looked up by the point's attitude
-            # error: hx is a function of its argument, as filterpy documents it
-            att = kf.sigmas_f[:, :3]
-            z, hs = _vector_sigmas(model, q, att)
-            table = dict(zip(map(bytes, att), hs))
+            # anchored at the measured direction: z is the geodesic from m to the prediction
+            z = -np.asarray(model.predict(q), dtype=np.float64)
 
-            def hx(s):
-                return table[s[:3].tobytes()]
+            def hx(sig):
+                return _vector_sigmas(model, sig[:, :3])
         else:
             z = model.z
             predict = model.predict
 
-            def hx(s):
-                a = s.tolist()
-                return predict(mul_s(q, exp_s(a[0], a[1], a[2])))
+            def hx(sig):
+                return np.array([predict(mul_s(q, exp_s(a[0], a[1], a[2]))) for a in sig.tolist()])
 
         kf.update(z, R=model.R if R is None else R, UT=_unscented_transform, hx=hx)
         y = kf.y
