@@ -156,7 +156,8 @@ def bench_compass(repeat: int, n_frames: int = 5) -> Rows:
         scene = Scene(RayleighSky(), eph.sun_ned, euler_zyx_to_matrix(r, p, y))
         frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=k).frames
         t0 = time.perf_counter()
-        fix = observe_exposure(camera, frames, ephemeris=eph, roll_rad=r, pitch_rad=p)
+        fix = observe_exposure(camera, frames, ephemeris=eph, roll_pitch_rad=[r, p],
+                               roll_pitch_cov_rad2=np.zeros((2, 2)))  # the true tilt, exact
         wall.append(time.perf_counter() - t0)
         if fix.heading is not None and fix.heading.valid:
             errs.append(abs(float(wrap_angle_deg(np.rad2deg(fix.heading.heading_rad - y)))))

@@ -1,36 +1,76 @@
 """The ``polnav`` command. Every subcommand explains itself with ``--help``.
 
-Bad arguments and bad files end in one line on stderr and exit code 2, never a traceback.
+Exit codes: 0 when every frame gave a result; 1 when some did not (each record says why);
+2 for a bad argument or file (one line on stderr, never a traceback); 130 when interrupted
+(Ctrl-C or SIGTERM), after a line saying what was finished.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import signal
 import sys
 from collections.abc import Sequence
 
 from polnav import __version__
 from polnav.errors import PolnavError
 
-EXIT_USAGE = 2
+EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+EPILOG = ("exit codes: 0 every frame gave a result; 1 some did not (each record says why); "
+          "2 a bad argument or file; 130 interrupted (Ctrl-C, SIGTERM)")
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line: ``polnav <cmd>: error: ... (see --help)``."""
+    """argparse, but a usage error is one line: ``polnav <cmd>: error: ... (see --help)``, and
+    every help ends with the exit codes."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("epilog", EPILOG)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def _float_triple(text: str) -> tuple[float, float, float]:
+def _number(lo: float, hi: float, *, lo_open: bool = False, integer: bool = False):
+    """An argparse type: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    def parse(text: str) -> float | int:
+        try:
+            x = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'a whole number' if integer else 'a number'}, "
+                                             f"got {text!r}") from None
+        if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo):
+            raise argparse.ArgumentTypeError(f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {text}")
+        return x
+    return parse
+
+
+def _direction(text: str) -> tuple[float, float, float]:
+    """An argparse type: a finite non-zero 3-vector ``X,Y,Z``."""
     parts = text.split(",")
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected X,Y,Z, got {text!r}")
     try:
-        return tuple(float(p) for p in parts)  # type: ignore[return-value]
+        v = tuple(float(p) for p in parts)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected three numbers X,Y,Z, got {text!r}") from None
+        v = ()
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers X,Y,Z, got {text!r}")
+    if not any(v):
+        raise argparse.ArgumentTypeError("a direction cannot be the zero vector")
+    return v  # type: ignore[return-value]
+
+
+ROLL = _number(-180.0, 180.0)
+PITCH = _number(-90.0, 90.0)
+
+
+def _demo_frames(text: str) -> int:
+    from polnav.demo import DEMO_MAX_FRAMES
+
+    return _number(1, DEMO_MAX_FRAMES, integer=True)(text)
 
 
 def _bench_name(text: str) -> str:
@@ -44,9 +84,12 @@ def _bench_name(text: str) -> str:
 def _add_place(p: argparse.ArgumentParser, required: bool = True) -> None:
     p.add_argument("--time", required=required, metavar="ISO",
                    help="UTC time, ISO 8601 with a zone, e.g. 2012-07-05T11:00:00Z or ...+01:00")
-    p.add_argument("--lat", type=float, required=required, metavar="DEG", help="latitude, degrees north (-90..90)")
-    p.add_argument("--lon", type=float, required=required, metavar="DEG", help="longitude, degrees east (-180..180)")
-    p.add_argument("--alt", type=float, default=0.0, metavar="M", help="altitude above sea level, metres (default 0)")
+    p.add_argument("--lat", type=_number(-90.0, 90.0), required=required, metavar="DEG",
+                   help="latitude, degrees north (-90..90)")
+    p.add_argument("--lon", type=_number(-180.0, 180.0), required=required, metavar="DEG",
+                   help="longitude, degrees east (-180..180)")
+    p.add_argument("--alt", type=_number(-1000.0, 100000.0), default=0.0, metavar="M",
+                   help="altitude above sea level, metres (default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,8 +107,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "with atmospheric refraction. Azimuth from north toward east; the sun "
                        "vector is in NED.")
     _add_place(p)
-    p.add_argument("--pressure", type=float, default=1013.25, metavar="HPA", help="air pressure, hPa (default 1013.25)")
-    p.add_argument("--temperature", type=float, default=12.0, metavar="C", help="air temperature, Celsius (default 12)")
+    p.add_argument("--pressure", type=_number(0.0, 2000.0), default=1013.25, metavar="HPA",
+                   help="air pressure, hPa (default 1013.25)")
+    p.add_argument("--temperature", type=_number(-100.0, 100.0), default=12.0, metavar="C",
+                   help="air temperature, Celsius (default 12)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 
     p = sub.add_parser("render", help="render the raw frame a polarization camera records of the sky",
@@ -74,19 +119,23 @@ def build_parser() -> argparse.ArgumentParser:
                        "per polarizer angle for a stack camera (named <stem>_<angle>deg.png).")
     p.add_argument("--camera", required=True, metavar="CAMERA.json", help="camera description file (CONVENTIONS.md)")
     _add_place(p)
-    p.add_argument("--roll", type=float, required=True, metavar="DEG", help="body roll, degrees (ZYX Euler)")
-    p.add_argument("--pitch", type=float, required=True, metavar="DEG", help="body pitch, degrees (ZYX Euler)")
-    p.add_argument("--yaw", type=float, required=True, metavar="DEG", help="body yaw (heading), degrees from north toward east")
+    p.add_argument("--roll", type=ROLL, required=True, metavar="DEG", help="body roll, degrees (ZYX Euler, -180..180)")
+    p.add_argument("--pitch", type=PITCH, required=True, metavar="DEG", help="body pitch, degrees (ZYX Euler, -90..90)")
+    p.add_argument("--yaw", type=_number(-360.0, 360.0), required=True, metavar="DEG",
+                   help="body yaw (heading), degrees from north toward east")
     p.add_argument("--sky", choices=("rayleigh", "berry"), default="rayleigh",
                    help="sky model: single-scattering Rayleigh, or Berry's four-neutral-point sky (default rayleigh)")
-    p.add_argument("--dop-max", type=float, default=0.75, metavar="P", help="maximum degree of polarization of the sky (default 0.75)")
-    p.add_argument("--clouds", type=float, default=0.0, metavar="FRACTION", help="cloud cover of the upper hemisphere, 0..1 (default 0)")
+    p.add_argument("--dop-max", type=_number(0.0, 1.0), default=0.75, metavar="P",
+                   help="maximum degree of polarization of the sky, 0..1 (default 0.75)")
+    p.add_argument("--clouds", type=_number(0.0, 1.0), default=0.0, metavar="FRACTION",
+                   help="cloud cover of the upper hemisphere, 0..1 (default 0)")
     p.add_argument("--noise", default="sensor", metavar="MODEL",
                    help="none | sensor | gaussian:MEAN,VAR | speckle:VAR; 'none' is deterministic "
                    "(quantization only); gaussian and speckle are the thesis' noise (MATLAB imnoise "
                    "on the frame scaled to [0, 1]) (default sensor: shot and read noise)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed for noise and clouds (default 0)")
-    p.add_argument("--exposure", type=float, default=None, metavar="E_PER_UNIT",
+    p.add_argument("--seed", type=_number(0, 2**63 - 1, integer=True), default=0, metavar="N",
+                   help="random seed for noise and clouds (default 0)")
+    p.add_argument("--exposure", type=_number(0.0, 1e12, lo_open=True), default=None, metavar="E_PER_UNIT",
                    help="electrons per unit sky radiance; default: the brightest sky pixel at 80%% of full scale")
     p.add_argument("--out", required=True, metavar="FRAME.png", help="output frame (PNG or TIFF)")
     p.add_argument("--truth", metavar="TRUTH.json", help="also write the truth (time, place, sun and attitude) as JSON")
@@ -101,9 +150,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("frames", nargs="+", metavar="FRAME", help="raw frame files (PNG/TIFF)")
     p.add_argument("--camera", required=True, metavar="CAMERA.json", help="camera description file (CONVENTIONS.md)")
     _add_place(p, required=False)
-    p.add_argument("--roll", type=float, default=0.0, metavar="DEG", help="body roll, degrees (default 0)")
-    p.add_argument("--pitch", type=float, default=0.0, metavar="DEG", help="body pitch, degrees (default 0)")
-    p.add_argument("--prior-sun-camera", type=_float_triple, metavar="X,Y,Z",
+    p.add_argument("--roll", type=ROLL, default=None, metavar="DEG",
+                   help="body roll, degrees, for the heading (with --pitch; default: the polarization horizon's)")
+    p.add_argument("--pitch", type=PITCH, default=None, metavar="DEG",
+                   help="body pitch, degrees, for the heading (with --roll; default: the polarization horizon's)")
+    p.add_argument("--tilt-sigma", type=_number(0.0, 90.0), default=1.0, metavar="DEG",
+                   help="standard deviation of the given --roll and --pitch, degrees; it is part of the "
+                   "heading's sigma (default 1)")
+    p.add_argument("--prior-sun-camera", type=_direction, metavar="X,Y,Z",
                    help="a prior sun direction in the camera frame, to choose sun over anti-sun")
     p.add_argument("--json", action="store_true", help="one JSON object per line (default: indented)")
 
@@ -117,11 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "demo.json (estimates and the filter's accuracy) and filter.npz (its history "
                        "beside the truth).")
     p.add_argument("--out", default="logs/demo", metavar="DIR", help="output folder (default logs/demo)")
-    p.add_argument("--frames", type=int, default=None, metavar="N",
-                   help="camera frames, one a second (default 30: the whole flight)")
+    p.add_argument("--frames", type=_demo_frames, default=None, metavar="N",
+                   help="camera frames, one a second of flight (default 30; the most is said if exceeded)")
     p.add_argument("--filter", choices=("ekf", "ukf"), default="ekf", help="attitude filter (default ekf)")
     p.add_argument("--camera", metavar="CAMERA.json", help="camera file (default: built-in fisheye DoFP, 1224x1024)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
+    p.add_argument("--seed", type=_number(0, 2**63 - 1, integer=True), default=0, metavar="N",
+                   help="noise seed (default 0)")
 
     p = sub.add_parser("bench", help="measure speed on this computer: sun, rendering, Stokes, compass, filter step",
                        description="Quick benchmarks of what runs on a companion computer (about a minute). The long "
@@ -129,7 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "calibration benches) are scripts in sims/.")
     p.add_argument("what", nargs="*", type=_bench_name, metavar="NAME",
                    help="which benchmarks: sun, render, stokes, compass, filter (default: all)")
-    p.add_argument("--repeat", type=int, default=5, metavar="N", help="timed repetitions, best is reported (default 5)")
+    p.add_argument("--repeat", type=_number(1, 1000, integer=True), default=5, metavar="N",
+                   help="timed repetitions, best is reported (default 5)")
     return parser
 
 
@@ -172,20 +228,33 @@ def _cmd_estimate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from polnav.compass.exposure import Ephemeris
-    from polnav.estimate import estimate_frames
+    from polnav.estimate import estimate_frames, json_line
     from polnav.io import read_camera
+    from polnav.progress import progress
 
     place = (args.time, args.lat, args.lon)
     if any(x is not None for x in place) and not all(x is not None for x in place):
         raise PolnavError("--time, --lat and --lon go together (all three for a heading, or none)")
+    if (args.roll is None) != (args.pitch is None):
+        raise PolnavError("--roll and --pitch go together (both, or neither for the polarization horizon's)")
     camera = read_camera(args.camera)
     eph = Ephemeris.at(args.time, args.lat, args.lon, args.alt) if args.time is not None else None
+    tilt = {}
+    if args.roll is not None:
+        tilt = {"roll_pitch_rad": np.deg2rad([args.roll, args.pitch]),
+                "roll_pitch_cov_rad2": np.eye(2) * np.deg2rad(args.tilt_sigma) ** 2}
     prior = None if args.prior_sun_camera is None else np.asarray(args.prior_sun_camera, float)
-    records = estimate_frames(camera, args.frames, ephemeris=eph, roll_rad=np.deg2rad(args.roll),
-                              pitch_rad=np.deg2rad(args.pitch), prior_sun_camera=prior)
-    for rec in records:
-        print(json.dumps(rec) if args.json else json.dumps(rec, indent=1))
-    return 0
+    done = failed = 0
+    try:
+        for rec in progress(estimate_frames(camera, args.frames, ephemeris=eph, prior_sun_camera=prior, **tilt),
+                            total=len(args.frames), desc="frames", unit="frame"):
+            print(json_line(rec, indent=None if args.json else 1), flush=True)
+            done += 1
+            failed += not rec["valid"]
+    except KeyboardInterrupt:
+        print(f"polnav estimate: interrupted after {done} of {len(args.frames)} frames", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_SOME_FAILED if failed else EXIT_OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -206,17 +275,37 @@ COMMANDS = {"sun": _cmd_sun, "render": _cmd_render, "estimate": _cmd_estimate, "
             "bench": _cmd_bench}
 
 
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM ends a command as Ctrl-C does: cleanly, saying what was finished."""
+    raise KeyboardInterrupt
+
+
+def _os_error(exc: OSError) -> str:
+    """An OS error as a person reads it: the file and what went wrong, not ``[Errno N]``."""
+    what = exc.strerror or str(exc)
+    return f"{exc.filename}: {what[0].lower() + what[1:]}" if exc.filename else what
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version or a usage error, already printed
+        return int(exc.code or 0)
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return COMMANDS[args.command](args)
-    except (PolnavError, OSError) as exc:
+    except PolnavError as exc:
         print(f"polnav {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"polnav {args.command}: error: {_os_error(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"polnav {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -45,7 +45,7 @@ from polnav.io import read_camera, write_camera
 from polnav.sim.scenario import Shot, render_shot, write_shot
 from polnav.sky.rayleigh import RayleighSky
 
-__all__ = ["run_demo"]
+__all__ = ["DEMO_MAX_FRAMES", "run_demo"]
 
 #: The demo flight: 30 s at 200 Hz, a frame a second, 50 ms from exposure to the filter.
 DEMO_DURATION_S = 30.0
@@ -55,6 +55,13 @@ DEMO_LATENCY_S = 0.05
 #: Filter errors are scored after this many seconds (initialization and first bias estimate),
 #: or after half a shorter flight.
 DEMO_SETTLE_S = 5.0
+#: The longest demo: ten minutes of flight (its filter history, a state and covariance row per
+#: IMU sample, then holds about 250 MB).
+DEMO_MAX_FRAMES = 600
+#: What one demo frame costs here (a 1224x1024 frame and its truth on disk; rendering and the
+#: compass), for the estimate said before a long run.
+_FRAME_DISK_MB, _FRAME_SECONDS = 0.55, 0.9
+_HISTORY_ROW_BYTES = 8 * (1 + 4 + 3 + 3 + 9 + 9 + 225)
 
 
 def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, camera_path: str | Path | None = None,
@@ -62,11 +69,18 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
     """Fly, render, estimate and fuse the demo flight (module docstring); ``n_frames`` frames at
     ``DEMO_CAMERA_RATE_HZ`` (default: the whole ``DEMO_DURATION_S``). Returns the summary
     written to ``demo.json``."""
+    if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, int)
+                                 or not 1 <= n_frames <= DEMO_MAX_FRAMES):
+        raise PolnavError(f"the demo takes 1 to {DEMO_MAX_FRAMES} frames, got {n_frames!r}")
     duration = DEMO_DURATION_S if n_frames is None else float(n_frames) / DEMO_CAMERA_RATE_HZ
-    if n_frames is not None and (isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1):
-        raise PolnavError(f"the demo needs at least one frame, got {n_frames!r}")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise PolnavError(f"{out} exists and is not a folder")
     camera = read_camera(camera_path) if camera_path else Camera(default_fisheye_spec(1224, 1024))
+    n = round(duration * DEMO_CAMERA_RATE_HZ)
+    print(f"demo: {n} frames over {duration:g} s of flight, about {n * _FRAME_SECONDS:.0f} s here; "
+          f"{n * _FRAME_DISK_MB:.0f} MB of frames to {out}, "
+          f"{duration * DEMO_IMU_RATE_HZ * _HISTORY_ROW_BYTES / 1e6:.0f} MB of filter history", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     write_camera(camera.spec, out / "camera.json")
     flight = simulate_flight(max(duration, 2.0 / DEMO_IMU_RATE_HZ), DEMO_IMU_RATE_HZ, seed)

@@ -9,6 +9,9 @@ fix and its observations.
 
 from __future__ import annotations
 
+import json
+import math
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +22,7 @@ from polnav.compass.exposure import CompassFix, observe_exposure
 from polnav.errors import PolnavError
 from polnav.io.frames import read_frame, stack_paths
 
-__all__ = ["estimate_frames", "fix_record", "no_record", "read_exposure"]
+__all__ = ["estimate_frames", "fix_record", "json_line", "no_record", "read_exposure"]
 
 
 def read_exposure(camera: Camera, frame: str | Path) -> list[np.ndarray]:
@@ -66,10 +69,10 @@ def fix_record(fix: CompassFix) -> dict[str, Any]:
     return rec
 
 
-def estimate_frames(camera: Camera, frames: list[str], **kwargs: Any) -> list[dict[str, Any]]:
-    """:func:`~polnav.compass.exposure.observe_exposure` for each exposure file, as records;
-    unreadable or mismatched frames give ``valid: false`` with the reason and the others go on."""
-    out = []
+def estimate_frames(camera: Camera, frames: Iterable[str | Path], **kwargs: Any) -> Iterator[dict[str, Any]]:
+    """:func:`~polnav.compass.exposure.observe_exposure` for each exposure file, as records, one
+    at a time; unreadable or mismatched frames give ``valid: false`` with the reason and the
+    others go on."""
     for f in frames:
         try:
             raw = read_exposure(camera, f)
@@ -77,6 +80,25 @@ def estimate_frames(camera: Camera, frames: list[str], **kwargs: Any) -> list[di
             rec = no_record(str(exc))  # same fields as any record, so consumers need no case
         else:
             rec = fix_record(observe_exposure(camera, raw, **kwargs))
-        out.append({"frame": str(f), **rec})
-    return out
+        yield {"frame": str(f), **rec}
 
+
+def _nulled(x: Any, path: str, nulled: list[str]) -> Any:
+    if isinstance(x, dict):
+        return {k: _nulled(v, f"{path}.{k}" if path else k, nulled) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_nulled(v, f"{path}[{i}]", nulled) for i, v in enumerate(x)]
+    if isinstance(x, float) and not math.isfinite(x):
+        nulled.append(path)
+        return None
+    return x
+
+
+def json_line(record: dict[str, Any], indent: int | None = None) -> str:
+    """The record as strict JSON: a NaN or infinite value becomes null, and the record's
+    ``reason`` says which fields were not finite when it has no reason of its own."""
+    nulled: list[str] = []
+    rec = _nulled(record, "", nulled)
+    if nulled and not rec.get("reason"):
+        rec["reason"] = "not finite, reported as null: " + ", ".join(nulled)
+    return json.dumps(rec, indent=indent, allow_nan=False)

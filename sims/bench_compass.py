@@ -61,7 +61,8 @@ def bench_compass(n_cases: int = 30) -> Iterator[tuple[str, str]]:
             eph = Ephemeris.at(t, lat, lon)
             scene = Scene(make_sky(k), eph.sun_ned, euler_zyx_to_matrix(r, p, y))
             frames = render_frames(camera, scene, NoiseSpec("sensor"), rng=k).frames
-            fix = observe_exposure(camera, frames, ephemeris=eph, roll_rad=r, pitch_rad=p)
+            fix = observe_exposure(camera, frames, ephemeris=eph, roll_pitch_rad=[r, p],
+                                   roll_pitch_cov_rad2=np.zeros((2, 2)))  # the true tilt, exact
             img = stokes_image(camera, frames, method="interpolate")
             zs, az = (float(v) for v in zenith_azimuth_ned(eph.sun_ned))
             t0 = time.perf_counter()

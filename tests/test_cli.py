@@ -82,7 +82,8 @@ def test_bad_input_is_one_line_and_exit_2(argv, words, capsys):
 
 def test_render_bad_options_are_clear(small_camera, tmp_path, capsys):
     for extra, words in ((["--noise", "loud"], "noise"), (["--clouds", "2"], "cloud"),
-                         (["--dop-max", "1.5"], "dop_max")):
+                         (["--dop-max", "1.5"], "--dop-max"), (["--roll", "nan"], "--roll"),
+                         (["--pitch", "95"], "--pitch"), (["--lat", "1e6"], "--lat"), (["--seed", "-1"], "--seed")):
         code, _, err = run(["render", "--camera", str(small_camera), *RENDER, *extra,
                             "--out", str(tmp_path / "f.png")], capsys)
         assert code == 2 and words in err and err.count("\n") == 1

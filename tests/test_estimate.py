@@ -70,7 +70,8 @@ def test_estimate_gives_the_heading_without_a_180_degree_error(rendered, capsys)
     d, time, truths = rendered
     for k, (r, p, y) in enumerate(truths):
         code, out, _ = run(["estimate", str(d / f"f{k}.png"), "--camera", str(d / "cam.json"), "--time", time,
-                            "--lat", "66", "--lon", "18", "--roll", str(r), "--pitch", str(p), "--json"], capsys)
+                            "--lat", "66", "--lon", "18", "--roll", str(r), "--pitch", str(p), "--tilt-sigma", "0.05",
+                            "--json"], capsys)
         rec = json.loads(out)
         assert code == 0 and rec["valid"] and not rec["ambiguous"]
         err = (rec["heading_deg"] - y + 180) % 360 - 180
@@ -88,7 +89,7 @@ def test_estimate_goes_on_past_bad_frames_and_rejects_bad_arguments(rendered, tm
     code, out, _ = run(["estimate", str(tmp_path / "missing.png"), str(tmp_path / "small.png"), str(d / "f0.png"),
                         "--camera", str(d / "cam.json"), "--json"], capsys)
     recs = [json.loads(line) for line in out.splitlines()]
-    assert code == 0 and [r["valid"] for r in recs] == [False, False, True]
+    assert code == 1 and [r["valid"] for r in recs] == [False, False, True]  # 1: some frames gave nothing
     assert "no such frame" in recs[0]["reason"] and "612x512" in recs[1]["reason"]
     assert recs[2]["heading_deg"] is None  # no time and place, no heading
     code, _, err = run(["estimate", str(d / "f0.png"), "--camera", str(d / "cam.json"), "--time", time], capsys)
@@ -115,3 +116,39 @@ def test_estimate_works_unchanged_for_the_catadioptric_sensor(tmp_path, capsys):
     rec = json.loads(out)
     assert code == 0 and rec["valid"] and not rec["ambiguous"]
     assert abs((rec["heading_deg"] - 40.0 + 180) % 360 - 180) < 0.5
+
+
+def test_a_banked_frame_without_roll_and_pitch_takes_the_horizon_and_its_uncertainty(tmp_path, capsys):
+    """The heading of a frame banked 45 deg is levelled by the polarization horizon, and its
+    sigma carries the horizon's uncertainty: the error is inside it, not 3000 sigmas out."""
+    spec = default_fisheye_spec(612, 512, bit_depth=12)
+    write_camera(spec, tmp_path / "cam.json")
+    time = "2012-07-03T09:30:08Z"
+    argv = ["--time", time, "--lat", "46.8", "--lon", "4.42"]
+    code, _, _ = run(["render", "--camera", str(tmp_path / "cam.json"), *argv, "--roll", "-45", "--pitch", "0",
+                      "--yaw", "75.45", "--out", str(tmp_path / "bank.png")], capsys)
+    assert code == 0
+    code, out, _ = run(["estimate", str(tmp_path / "bank.png"), "--camera", str(tmp_path / "cam.json"), *argv,
+                        "--json"], capsys)
+    rec = json.loads(out)
+    assert code == 0 and rec["valid"] and abs(rec["roll_deg"] + 45.0) < 1.0
+    err = (rec["heading_deg"] - 75.45 + 180) % 360 - 180
+    horizon_sigma = max(rec["roll_pitch_sigma_deg"])
+    assert rec["heading_sigma_deg"] > 0.5 * horizon_sigma  # the tilt's uncertainty is in it
+    assert abs(err) < 4 * rec["heading_sigma_deg"]
+    # --roll without --pitch is refused: a tilt is both angles
+    code, _, err_text = run(["estimate", str(tmp_path / "bank.png"), "--camera", str(tmp_path / "cam.json"), *argv,
+                             "--roll", "-45"], capsys)
+    assert code == 2 and "--roll and --pitch go together" in err_text
+
+
+def test_records_are_strict_json_with_non_finite_values_as_null_and_said():
+    from polnav.estimate import json_line, no_record
+
+    rec = no_record()
+    rec["quality"] = {"pixels_used": 0, "mean_dop": float("nan"), "residual_rms": float("inf"), "outlier_fraction": 0.0}
+    line = json_line(rec)
+    back = json.loads(line)  # strict: the default parser would also take NaN, so check the text too
+    assert "NaN" not in line and "Infinity" not in line
+    assert back["quality"]["mean_dop"] is None and back["quality"]["residual_rms"] is None
+    assert "quality.mean_dop" in back["reason"] and "quality.residual_rms" in back["reason"]

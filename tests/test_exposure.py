@@ -9,6 +9,7 @@ from polnav.camera.camera import Camera
 from polnav.camera.presets import default_fisheye_spec
 from polnav.camera.render import NoiseSpec, Scene, render_frames
 from polnav.compass.exposure import Ephemeris, observe_exposure
+from polnav.errors import PolnavError
 from polnav.geometry import euler_zyx_to_matrix
 from polnav.observations import RollPitchObservation, SunObservation
 from polnav.sky.rayleigh import RayleighSky
@@ -52,3 +53,27 @@ def test_no_ephemeris_gives_no_sun_observation_and_night_gives_nothing(shot):
     night = Ephemeris(np.array([0.0, 0.6, 0.8]), float(np.arcsin(-0.8)))
     dark = observe_exposure(cam, frames, ephemeris=night)
     assert not dark.valid and dark.reason.startswith("night") and dark.observations(0.0) == []
+
+
+def test_without_a_horizon_or_a_given_tilt_there_is_no_heading_and_a_given_tilt_widens_sigma():
+    """A narrow pinhole looking up sees no horizon: no assumed level flight, so no heading until
+    the tilt is given, and then the tilt's uncertainty is in the heading's sigma."""
+    from polnav.camera.presets import default_pinhole_spec
+
+    cam = Camera(default_pinhole_spec(612, 512, bit_depth=12))
+    eph = Ephemeris.at(TIME, LAT, LON)
+    R_nb = euler_zyx_to_matrix(*np.deg2rad([20.0, 5.0, 80.0]))
+    frames = render_frames(cam, Scene(RayleighSky(), eph.sun_ned, R_nb), NoiseSpec("sensor"), rng=1).frames
+    blind = observe_exposure(cam, frames, ephemeris=eph)
+    assert not blind.horizon.valid and blind.heading is None
+    assert "roll/pitch" in blind.reason
+    tilt = np.deg2rad([20.0, 5.0])
+    sharp = observe_exposure(cam, frames, ephemeris=eph, roll_pitch_rad=tilt, roll_pitch_cov_rad2=np.zeros((2, 2)))
+    loose = observe_exposure(cam, frames, ephemeris=eph, roll_pitch_rad=tilt,
+                             roll_pitch_cov_rad2=np.diag(np.deg2rad([2.0, 2.0]) ** 2))
+    assert sharp.heading.valid and loose.heading.valid
+    assert loose.heading.sigma_rad > 10 * sharp.heading.sigma_rad
+    err = np.angle(np.exp(1j * (sharp.heading.heading_rad - np.deg2rad(80.0))))
+    assert abs(err) < 4 * sharp.heading.sigma_rad
+    with pytest.raises(PolnavError, match="go together"):
+        observe_exposure(cam, frames, ephemeris=eph, roll_pitch_rad=tilt)

@@ -178,5 +178,5 @@ def heading_crlb(camera: Camera, scene: Scene, roll_rad: float, pitch_rad: float
     cov, info = sun_crlb(camera, scene, **kw)
     R = camera.R_body_camera
     fix = heading_from_sun(R @ info["sun_camera"], scene.sun_ned, float(roll_rad), float(pitch_rad),
-                           cov_body=R @ cov @ R.T)
+                           cov_body=R @ cov @ R.T, roll_pitch_cov=np.zeros((2, 2)))
     return fix.sigma_rad if fix.valid else float("inf")

@@ -20,7 +20,8 @@ from polnav.compass.ambiguity import SunChoice, resolve_sun, up_in_camera
 from polnav.compass.heading import NIGHT_ELEVATION_DEG, HeadingFix, heading_from_sun
 from polnav.compass.horizon import HorizonFix, estimate_roll_pitch
 from polnav.compass.sun_vector import SunFix, estimate_sun_vector
-from polnav.observations import Observation, RollPitchObservation, SunObservation
+from polnav.errors import PolnavError
+from polnav.observations import HeadingObservation, Observation, RollPitchObservation, SunObservation
 from polnav.sun import solar_position
 
 __all__ = ["CompassFix", "Ephemeris", "observe_exposure"]
@@ -108,6 +109,15 @@ class CompassFix:
         return RollPitchObservation(t=t, t_arrival=t if t_arrival is None else t_arrival,
                                     roll_pitch_rad=np.array([h.roll_rad, h.pitch_rad]), cov_rad2=h.cov)
 
+    def heading_observation(self, t: float, t_arrival: float | None = None) -> HeadingObservation | None:
+        """The heading with its sigma (sun, ephemeris and the tilt's uncertainty), or None. Not
+        among :meth:`observations`: it is derived from the sun and the tilt they already give."""
+        h = self.heading
+        if h is None or not h.valid:
+            return None
+        return HeadingObservation(t=t, t_arrival=t if t_arrival is None else t_arrival, heading_rad=h.heading_rad,
+                                  var_rad2=max(h.sigma_rad**2, 1e-30))
+
     def observations(self, t: float, t_arrival: float | None = None) -> list[Observation]:
         """Every observation this exposure gives (sun, roll/pitch), for the filter."""
         obs = (self.sun_observation(t, t_arrival), self.roll_pitch_observation(t, t_arrival))
@@ -115,14 +125,23 @@ class CompassFix:
 
 
 def observe_exposure(camera: Camera, frames: list[np.ndarray], *, ephemeris: Ephemeris | None = None,
-                     roll_rad: float | None = None, pitch_rad: float | None = None,
+                     roll_pitch_rad: ArrayLike | None = None, roll_pitch_cov_rad2: ArrayLike | None = None,
                      prior_sun_camera: ArrayLike | None = None) -> CompassFix:
     """The compass on one exposure's raw frames (a DoFP mosaic, or one image per polarizer angle).
 
-    ``roll_rad``, ``pitch_rad``: the body's, for the sun/anti-sun choice and the heading; None
-    takes the polarization horizon's when it is found (else level). ``prior_sun_camera``: a
-    predicted sun direction in the camera frame that decides the sign."""
+    ``roll_pitch_rad`` (2,) with its 2x2 covariance ``roll_pitch_cov_rad2``: the body's tilt
+    (from the filter or the autopilot), for the sun/anti-sun choice and the heading. Without
+    them the polarization horizon's roll/pitch and covariance are used; without a horizon in
+    view either there is no heading (the reason says so) and sun/anti-sun is told by brightness
+    alone. ``prior_sun_camera``: a predicted sun direction in the camera frame that decides the
+    sign."""
     R = np.asarray(camera.R_body_camera, dtype=np.float64)
+    if (roll_pitch_rad is None) != (roll_pitch_cov_rad2 is None):
+        raise PolnavError("roll_pitch_rad and roll_pitch_cov_rad2 go together (the tilt and its uncertainty)")
+    if roll_pitch_rad is not None:
+        tilt = RollPitchObservation(t=0.0, roll_pitch_rad=roll_pitch_rad, cov_rad2=roll_pitch_cov_rad2)
+    if prior_sun_camera is not None:
+        prior_sun_camera = _unit(prior_sun_camera, "prior_sun_camera")
     if ephemeris is not None and ephemeris.is_night:
         reason = (f"night: the sun is {np.rad2deg(ephemeris.elevation_rad):.1f} deg high "
                   f"(below {NIGHT_ELEVATION_DEG:g})")
@@ -130,17 +149,32 @@ def observe_exposure(camera: Camera, frames: list[np.ndarray], *, ephemeris: Eph
     # interpolated DoFP channels: a superpixel's four analyzers look along four rays (docs/compass.md)
     img = stokes_image(camera, frames, method="interpolate")
     horizon = estimate_roll_pitch(img, R)
-    if roll_rad is None or pitch_rad is None:
-        roll_rad, pitch_rad = (horizon.roll_rad, horizon.pitch_rad) if horizon.valid else (0.0, 0.0)
+    if roll_pitch_rad is None and horizon.valid:
+        tilt = RollPitchObservation(t=0.0, roll_pitch_rad=[horizon.roll_rad, horizon.pitch_rad], cov_rad2=horizon.cov)
+    elif roll_pitch_rad is None:
+        tilt = None
     fix = estimate_sun_vector(img)
     if not fix.valid:
         return CompassFix(fix, None, horizon, None, ephemeris, R, fix.reason)
-    up = up_in_camera(roll_rad, pitch_rad, R)
+    up = None if tilt is None else up_in_camera(*tilt.roll_pitch_rad, R)
     choice = resolve_sun(fix.sun_camera, img, prior_camera=prior_sun_camera, up_camera=up,
-                         sun_elevation_rad=None if ephemeris is None else ephemeris.elevation_rad)
+                         sun_elevation_rad=None if ephemeris is None or up is None else ephemeris.elevation_rad)
     heading, reason = None, None
-    if ephemeris is not None and not choice.ambiguous:
-        heading = heading_from_sun(R @ choice.sun_camera, ephemeris.sun_ned, roll_rad, pitch_rad,
-                                   cov_body=R @ fix.cov_camera @ R.T)
+    if ephemeris is not None and tilt is None:
+        reason = ("no heading: no roll/pitch (the polarization horizon is not in view); "
+                  "give the body's roll and pitch with their uncertainty")
+    elif ephemeris is not None and choice.ambiguous:
+        reason = "no heading: sun and anti-sun are not told apart"
+    elif ephemeris is not None:
+        heading = heading_from_sun(R @ choice.sun_camera, ephemeris.sun_ned, *tilt.roll_pitch_rad,
+                                   cov_body=R @ fix.cov_camera @ R.T, roll_pitch_cov=tilt.cov_rad2)
         reason = heading.reason
     return CompassFix(fix, choice, horizon, heading, ephemeris, R, reason)
+
+
+def _unit(v: ArrayLike, name: str) -> NDArray[np.float64]:
+    a = np.asarray(v, dtype=np.float64)
+    n = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
+    if a.shape != (3,) or not np.isfinite(n) or n == 0.0:
+        raise PolnavError(f"{name} must be a finite non-zero 3-vector, got {np.asarray(v).tolist()}")
+    return a / n

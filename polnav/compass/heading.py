@@ -6,7 +6,8 @@ by the turn about the vertical: ``yaw = azimuth(s_ned) - azimuth(v)`` with
 ``azimuth(x) = atan2(x_E, x_N)``. To first order its variance is ``J C J^T`` with
 ``J = -(-v_y, v_x, 0) / (v_x^2 + v_y^2) Ry Rx`` on the sun's covariance (and the roll/pitch
 covariance through ``dv/d(roll, pitch)``): it grows as ``1 / cos^2(elevation)`` as the sun
-nears the zenith, where heading is unobservable.
+nears the zenith, where heading is unobservable. The roll/pitch term is never left out: a
+heading levelled by an assumed tilt carries that assumption's uncertainty.
 """
 
 from __future__ import annotations
@@ -30,8 +31,8 @@ MIN_HORIZONTAL = 1e-6
 @dataclass(frozen=True)
 class HeadingFix:
     """``heading_rad`` in [0, 2 pi), from north toward east (the body's ZYX yaw), with its
-    first-order standard deviation (NaN when no covariance was given); ``valid`` False with a
-    ``reason`` when there is no heading."""
+    first-order standard deviation ``sigma_rad``; ``valid`` False with a ``reason`` when there
+    is no heading."""
 
     valid: bool
     heading_rad: float = float("nan")
@@ -47,13 +48,35 @@ def _unit3(v: ArrayLike, name: str) -> NDArray[np.float64]:
     return a / n
 
 
+def _cov(c: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
+    C = np.asarray(c, dtype=np.float64)
+    if C.shape != (n, n) or not np.all(np.isfinite(C)):
+        raise PolnavError(f"{name} must be a finite {n}x{n} matrix, got shape {C.shape}")
+    if np.linalg.eigvalsh(0.5 * (C + C.T))[0] < -1e-12 * max(1.0, float(np.abs(C).max())):
+        raise PolnavError(f"{name} must be positive semi-definite")
+    return C
+
+
+def _tilt(roll_rad: float, pitch_rad: float) -> tuple[float, float]:
+    r, p = float(roll_rad), float(pitch_rad)
+    if not (np.isfinite(r) and np.isfinite(p)) or abs(r) > np.pi or abs(p) > 0.5 * np.pi:
+        raise PolnavError(f"roll must be finite in [-pi, pi] and pitch in [-pi/2, pi/2] (radians), got {r}, {p}")
+    return r, p
+
+
 def heading_from_sun(sun_body: ArrayLike, sun_ned: ArrayLike, roll_rad: float, pitch_rad: float,
-                     cov_body: ArrayLike | None = None, roll_pitch_cov: ArrayLike | None = None) -> HeadingFix:
+                     cov_body: ArrayLike, roll_pitch_cov: ArrayLike) -> HeadingFix:
     """Body yaw from the sun direction measured in the body frame (FRD), the ephemeris sun
-    direction (NED) and the body's roll and pitch (radians). ``cov_body``: 3x3 covariance of
-    ``sun_body`` (full or rank 2); ``roll_pitch_cov``: 2x2 covariance of (roll, pitch)."""
+    direction (NED) and the body's roll and pitch (radians), with the first-order sigma of both
+    uncertainties: ``cov_body`` the 3x3 covariance of ``sun_body`` (full or rank 2, rad^2) and
+    ``roll_pitch_cov`` the 2x2 covariance of (roll, pitch) (rad^2). Both are required: a heading
+    levelled by an assumed attitude has the assumption's uncertainty (a zero matrix says the
+    tilt is known exactly)."""
     s_b = _unit3(sun_body, "sun_body")
     s_n = _unit3(sun_ned, "sun_ned")
+    roll_rad, pitch_rad = _tilt(roll_rad, pitch_rad)
+    C_s = _cov(cov_body, 3, "cov_body")
+    C_rp = _cov(roll_pitch_cov, 2, "roll_pitch_cov")
     if np.rad2deg(np.arcsin(np.clip(-s_n[2], -1, 1))) < NIGHT_ELEVATION_DEG:
         return HeadingFix(False, reason=f"night: the sun is below {NIGHT_ELEVATION_DEG:g} deg elevation")
     level = euler_zyx_to_matrix(roll_rad, pitch_rad, 0.0)  # Ry(pitch) Rx(roll)
@@ -63,20 +86,13 @@ def heading_from_sun(sun_body: ArrayLike, sun_ned: ArrayLike, roll_rad: float, p
         return HeadingFix(False, reason="the sun is at the zenith: heading is unobservable")
     yaw = np.mod(np.arctan2(s_n[1], s_n[0]) - np.arctan2(v[1], v[0]), 2 * np.pi)
     dyaw_dv = -np.array([-v[1], v[0], 0.0]) / h2
-    var = 0.0
-    if cov_body is not None:
-        C = np.asarray(cov_body, dtype=np.float64)
-        if C.shape != (3, 3) or not np.all(np.isfinite(C)):
-            raise PolnavError(f"cov_body must be a finite 3x3 matrix, got shape {C.shape}")
-        J = dyaw_dv @ level
-        var += float(J @ C @ J)
-    if roll_pitch_cov is not None:
-        C = np.asarray(roll_pitch_cov, dtype=np.float64)
-        if C.shape != (2, 2) or not np.all(np.isfinite(C)):
-            raise PolnavError(f"roll_pitch_cov must be a finite 2x2 matrix, got shape {C.shape}")
-        eps = 1e-7
-        Jrp = np.array([dyaw_dv @ (euler_zyx_to_matrix(roll_rad + eps * dr, pitch_rad + eps * dp, 0.0) @ s_b - v) / eps
-                        for dr, dp in ((1.0, 0.0), (0.0, 1.0))])
-        var += float(Jrp @ C @ Jrp)
-    return HeadingFix(True, float(yaw), float(np.sqrt(var)) if (cov_body is not None or roll_pitch_cov is not None)
-                      else float("nan"))
+    J = dyaw_dv @ level
+    # dv/droll = Ry dRx s, dv/dpitch = dRy Rx s (analytic derivatives of the levelling)
+    cr, sr, cp, sp = np.cos(roll_rad), np.sin(roll_rad), np.cos(pitch_rad), np.sin(pitch_rad)
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    dRx = np.array([[0.0, 0.0, 0.0], [0.0, -sr, -cr], [0.0, cr, -sr]])
+    dRy = np.array([[-sp, 0.0, cp], [0.0, 0.0, 0.0], [-cp, 0.0, -sp]])
+    J_rp = np.array([dyaw_dv @ (Ry @ dRx @ s_b), dyaw_dv @ (dRy @ Rx @ s_b)])
+    var = float(J @ C_s @ J) + float(J_rp @ C_rp @ J_rp)
+    return HeadingFix(True, float(yaw), float(np.sqrt(max(var, 0.0))))

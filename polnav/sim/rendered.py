@@ -57,9 +57,8 @@ def rendered_observations(flight: Flight, camera: Camera, rate_hz: float = 10.0,
     reasons: dict[str, int] = {}
     for i in range(len(t)):  # one render + compass per frame: the expensive part, not vectorizable
         rendered = render_frames(camera, Scene(sky, s_ned[i], R_all[i]), noise, rng=rng)
-        rp = (None, None) if blind else (float(eul[i, 0]), float(eul[i, 1]))
-        fix = observe_exposure(camera, rendered.frames, ephemeris=Ephemeris(s_ned[i], float(elev[i])),
-                               roll_rad=rp[0], pitch_rad=rp[1])
+        tilt = {} if blind else {"roll_pitch_rad": eul[i, :2], "roll_pitch_cov_rad2": np.zeros((2, 2))}  # exact
+        fix = observe_exposure(camera, rendered.frames, ephemeris=Ephemeris(s_ned[i], float(elev[i])), **tilt)
         if progress is not None:
             progress(i + 1, len(t))
         h = fix.roll_pitch_observation(float(t[i]), float(t[i]) + lat)
