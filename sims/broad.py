@@ -22,7 +22,7 @@ if __package__ in (None, ""):  # run as ``python sims/broad.py``: the repository
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from polnav.errors import PolnavError
-from polnav.filter import run_filter
+from polnav.pipeline import run_filter
 from sims.quaternion import normalize, rotate_inverse
 from polnav.geometry import direction_ned
 from polnav.observations import SunObservation

@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
-from polnav.filter import FilterHistory, run_filter
+from polnav.filter import FilterHistory
+from polnav.pipeline import run_filter
 from sims.quaternion import to_euler_zyx
 from polnav.geometry import wrap_angle
 from polnav.observations import Observation

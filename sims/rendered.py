@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from polnav.filter import run_filter
+from polnav.pipeline import run_filter
 from sims.quaternion import to_euler_zyx
 from polnav.geometry import wrap_angle
 from sims.flights import BENCH_FLIGHT_IMU_RATE_HZ, filter_kwargs_for

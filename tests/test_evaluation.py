@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
-from polnav.filter import run_filter
+from polnav.pipeline import run_filter
 from sims.quaternion import multiply as quat_multiply
 from sims.broad import sun_observations_from_truth
 from sims.broad_io import broad_quat_to_ned, load_broad_trial

@@ -11,13 +11,9 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from polnav.errors import PolnavError
-from polnav.filter import (
-    AttitudeFilter,
-    FilterHistory,
-    ImuNoise,
-    run_filter,
-)
+from polnav.filter import AttitudeFilter, FilterHistory, ImuNoise
 from polnav.observations import make_observation
+from polnav.pipeline import run_filter
 
 
 # -- rotations for the tests: scipy's Rotation on scalar-first quaternions ---------------------

@@ -64,7 +64,7 @@ def test_ideal_gyro_drives_the_filter_along_the_truth():
     # the filter holds a gyro sample over (t_previous, t] (AttitudeFilter.predict), the
     # simulator's delta-angle convention: from the true q[0], the ideal gyro alone (no
     # observations) must carry the filter along the truth, to rounding, through manoeuvres
-    from polnav.filter import run_filter
+    from polnav.pipeline import run_filter
 
     f = simulate_flight(20.0, 200.0, seed=1, imu=ICM42688P.ideal(), vibration_m_s2=0.0)
     assert np.linalg.norm(f.omega_body, axis=1).max() > 30 * DEG

@@ -10,7 +10,6 @@ from polnav.filter.config import FilterConfig
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import DEFAULT_IMU, IMU_PRESETS, ImuNoise
 from polnav.filter.initializer import triad
-from polnav.filter.run import run_filter
 
 __all__ = [
     "DEFAULT_IMU",
@@ -19,6 +18,5 @@ __all__ = [
     "FilterConfig",
     "FilterHistory",
     "ImuNoise",
-    "run_filter",
     "triad",
 ]

@@ -40,7 +40,7 @@ class FilterHistory:
     def __init__(self) -> None:
         self._rows: dict[str, list] = {k: [] for k in self.STATE_KEYS + self.INNOV_KEYS}
         self._cache: dict[str, np.ndarray] | None = None
-        #: the filter's health counters at the end of the run (set by ``run_filter``)
+        #: the filter's health counters at the end of the run (set by :meth:`polnav.pipeline.Pipeline.run`)
         self.health: dict = {}
 
     def __len__(self) -> int:
