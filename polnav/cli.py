@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Render the raw frame a camera records of a model sky at a time, "
                        "place and attitude: a DoFP mosaic PNG at the camera's bit depth, or one file "
                        "per polarizer angle for a stack camera (named <stem>_<angle>deg.png).")
-    p.add_argument("--camera", required=True, metavar="CAMERA.json", help="camera description file (CONVENTIONS.md)")
+    p.add_argument("--camera", required=True, metavar="CAMERA.json", help="camera description file (docs/conventions.md)")
     _add_place(p)
     p.add_argument("--roll", type=ROLL, required=True, metavar="DEG", help="body roll, degrees (ZYX Euler, -180..180)")
     p.add_argument("--pitch", type=PITCH, required=True, metavar="DEG", help="body pitch, degrees (ZYX Euler, -90..90)")
@@ -148,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "heading with its sigma. A frame that cannot be used gives valid: false and a "
                        "reason; the others go on.")
     p.add_argument("frames", nargs="+", metavar="FRAME", help="raw frame files (PNG/TIFF)")
-    p.add_argument("--camera", required=True, metavar="CAMERA.json", help="camera description file (CONVENTIONS.md)")
+    p.add_argument("--camera", required=True, metavar="CAMERA.json", help="camera description file (docs/conventions.md)")
     _add_place(p, required=False)
     p.add_argument("--roll", type=ROLL, default=None, metavar="DEG",
                    help="body roll, degrees, for the heading (with --pitch; default: the polarization horizon's)")

@@ -1,4 +1,4 @@
-"""Frames, rotations and directions (CONVENTIONS.md).
+"""Frames, rotations and directions (docs/conventions.md).
 
 NED world, FRD body, OpenCV camera. ``R_nb`` maps body vectors to NED; Euler angles are
 aerospace ZYX (``R_nb = Rz(yaw) @ Ry(pitch) @ Rx(roll)``); quaternions are scalar-first
