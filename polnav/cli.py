@@ -209,6 +209,7 @@ def _cmd_sun(args: argparse.Namespace) -> int:
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from polnav.camera.render import NoiseSpec
+    from polnav.compass.heading import NIGHT_ELEVATION_DEG
     from polnav.io import read_camera
     from polnav.sim.scenario import Shot, make_sky, render_shot, write_shot
     from polnav.timeconv import to_posix_seconds
@@ -221,6 +222,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     paths = write_shot(camera, rendered.frames, args.out, truth, args.truth)
     for p in paths:
         print(p)
+    elevation = 90.0 - truth["sun_zenith_deg"]
+    if elevation < NIGHT_ELEVATION_DEG:
+        print(f"polnav render: warning: the sun is {elevation:.1f} deg high (night): the frame holds no "
+              "skylight to steer by", file=sys.stderr)
     return 0
 
 

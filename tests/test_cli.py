@@ -184,3 +184,27 @@ def test_bench_filter_prints_the_step_speed(capsys, monkeypatch):
     assert code == 0
     for kind in ("ekf", "ukf"):
         assert f"filter {kind}: predict + update_sun, alternating (a step)" in out and "% of one core" in out
+
+
+def test_a_night_render_says_so_and_file_errors_read_as_sentences(small_camera, tmp_path, capsys):
+    night = ["--time", "2012-12-21T23:00:00Z", "--lat", "66", "--lon", "18", "--roll", "0", "--pitch", "0",
+             "--yaw", "0"]
+    code, _, err = run(["render", "--camera", str(small_camera), *night, "--out", str(tmp_path / "n.png")], capsys)
+    assert code == 0 and "warning" in err and "night" in err
+    (tmp_path / "x.png").mkdir()
+    code, out, _ = run(["estimate", str(tmp_path / "x.png"), "--camera", str(small_camera), "--json"], capsys)
+    assert code == 1 and "is a folder" in json.loads(out)["reason"]
+    (tmp_path / "file").write_text("")
+    code, _, err = run(["render", "--camera", str(small_camera), *RENDER, "--out", str(tmp_path / "file" / "f.png")],
+                       capsys)
+    assert code == 2 and "Errno" not in err and err.count("\n") == 1
+    code, _, err = run(["demo", "--out", str(tmp_path / "file"), "--frames", "1"], capsys)
+    assert code == 2 and "not a folder" in err
+
+
+def test_every_command_documents_its_exit_codes(capsys):
+    for cmd in ("sun", "render", "estimate", "demo", "bench"):
+        code, out, _ = run([cmd, "--help"], capsys)
+        assert code == 0 and "exit codes: 0" in out.replace("\n", " ")
+    code, _, err = run(["bench", "--repeat", "0"], capsys)
+    assert code == 2 and "--repeat" in err

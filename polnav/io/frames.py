@@ -50,6 +50,8 @@ def read_frame(path: str | Path, width: int, height: int, bit_depth: int) -> NDA
     """
     p = Path(path)
     _check_suffix(p)
+    if p.is_dir():
+        raise PolnavError(f"{p}: is a folder, not a frame file")
     if not p.is_file():
         raise PolnavError(f"{p}: no such frame file")
     img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
