@@ -200,7 +200,8 @@ def roll_pitch_observations(flight: Flight, rate_hz: float = 10.0,
 def _scalar_like(t: NDArray, truth: NDArray, sig: NDArray, kind: str, frac: float,
                  outlier_range_deg: tuple[float, float], lat: float, seed: int) -> SimObservations:
     """``z = truth + sig n`` (n standard normal), then the outliers: ``round(frac m)`` rows off by
-    a uniform ``outlier_range_deg`` with random signs; headings wrapped to [0, 2 pi)."""
+    a uniform ``outlier_range_deg`` with random signs; headings wrapped to [0, 2 pi), roll to
+    [-pi, pi) and pitch reflected into [-pi/2, pi/2]."""
     lo, hi = outlier_range(outlier_range_deg)
     rng = np.random.default_rng(seed)
     z = truth + sig * rng.standard_normal(truth.shape)
@@ -210,6 +211,9 @@ def _scalar_like(t: NDArray, truth: NDArray, sig: NDArray, kind: str, frac: floa
         z[mask] = truth[mask] + off
     if kind == "heading":
         z = np.mod(z, 2 * np.pi)
+    elif kind == "roll_pitch":  # a reading is still an attitude: roll wrapped, pitch reflected into +-90 deg
+        z[:, 0] = wrap_angle(z[:, 0])
+        z[:, 1] = np.where(z[:, 1] > np.pi / 2, np.pi - z[:, 1], np.where(z[:, 1] < -np.pi / 2, -np.pi - z[:, 1], z[:, 1]))
     err = np.linalg.norm(wrap_angle(z - truth), axis=1)
     obs = [make_observation(kind, float(t[i]), z[i], np.diag(sig[i] ** 2), t_arrival=float(t[i]) + lat)
            for i in range(len(t))]
