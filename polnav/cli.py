@@ -287,6 +287,8 @@ def _terminate(signum: int, frame: object) -> None:
 
 def _os_error(exc: OSError) -> str:
     """An OS error as a person reads it: the file and what went wrong, not ``[Errno N]``."""
+    if isinstance(exc, (FileExistsError, NotADirectoryError)) and exc.filename:
+        return f"cannot make {exc.filename}: a file of that name is in the way (a folder is needed)"
     what = exc.strerror or str(exc)
     return f"{exc.filename}: {what[0].lower() + what[1:]}" if exc.filename else what
 
