@@ -18,6 +18,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from polnav.checks import covariance, vector
 from polnav.errors import PolnavError
 
 __all__ = [
@@ -30,28 +31,6 @@ __all__ = [
     "SunObservation",
     "make_observation",
 ]
-
-
-def _vector(v: ArrayLike, n: int, what: str, *, unit: bool = False) -> NDArray[np.float64]:
-    a = np.atleast_1d(np.asarray(v, dtype=np.float64))
-    if a.shape != (n,) or not np.all(np.isfinite(a)):
-        raise PolnavError(f"{what} must be {n} finite numbers, got {np.asarray(v).tolist()}")
-    if unit:
-        norm = float(np.linalg.norm(a))
-        if norm == 0.0:
-            raise PolnavError(f"{what} must be a non-zero vector")
-        a = a / norm
-    return a
-
-
-def _covariance(c: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
-    a = np.atleast_2d(np.asarray(c, dtype=np.float64))
-    if a.shape != (n, n) or not np.all(np.isfinite(a)):
-        raise PolnavError(f"{what} must be a finite {n}x{n} matrix, got shape {a.shape}")
-    a = 0.5 * (a + a.T)
-    if np.linalg.eigvalsh(a)[0] < -1e-12 * max(1.0, float(np.abs(a).max())):
-        raise PolnavError(f"{what} must be positive semi-definite")
-    return a
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -109,9 +88,9 @@ class SunObservation(Observation):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "sun_body", _vector(self.sun_body, 3, "sun_body", unit=True))
-        object.__setattr__(self, "cov_body", _covariance(self.cov_body, 3, "sun cov_body"))
-        object.__setattr__(self, "sun_ned", _vector(self.sun_ned, 3, "sun_ned", unit=True))
+        object.__setattr__(self, "sun_body", vector(self.sun_body, 3, "sun_body", unit=True))
+        object.__setattr__(self, "cov_body", covariance(self.cov_body, 3, "sun cov_body"))
+        object.__setattr__(self, "sun_ned", vector(self.sun_ned, 3, "sun_ned", unit=True))
 
     @property
     def z(self) -> NDArray[np.float64]:
@@ -164,11 +143,11 @@ class RollPitchObservation(Observation):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        rp = _vector(self.roll_pitch_rad, 2, "roll_pitch_rad")
+        rp = vector(self.roll_pitch_rad, 2, "roll_pitch_rad")
         if abs(rp[0]) > math.pi or abs(rp[1]) > 0.5 * math.pi:
             raise PolnavError(f"roll must be in [-pi, pi] and pitch in [-pi/2, pi/2], got {rp.tolist()}")
         object.__setattr__(self, "roll_pitch_rad", rp)
-        object.__setattr__(self, "cov_rad2", _covariance(self.cov_rad2, 2, "roll/pitch cov_rad2"))
+        object.__setattr__(self, "cov_rad2", covariance(self.cov_rad2, 2, "roll/pitch cov_rad2"))
 
     @property
     def z(self) -> NDArray[np.float64]:
@@ -190,8 +169,8 @@ class GravityObservation(Observation):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "acc_body_m_s2", _vector(self.acc_body_m_s2, 3, "acc_body_m_s2"))
-        object.__setattr__(self, "cov_m2_s4", _covariance(self.cov_m2_s4, 3, "gravity cov_m2_s4"))
+        object.__setattr__(self, "acc_body_m_s2", vector(self.acc_body_m_s2, 3, "acc_body_m_s2"))
+        object.__setattr__(self, "cov_m2_s4", covariance(self.cov_m2_s4, 3, "gravity cov_m2_s4"))
 
     @property
     def z(self) -> NDArray[np.float64]:
@@ -215,9 +194,9 @@ class MagObservation(Observation):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        object.__setattr__(self, "mag_body", _vector(self.mag_body, 3, "mag_body"))
-        object.__setattr__(self, "cov_body", _covariance(self.cov_body, 3, "mag cov_body"))
-        object.__setattr__(self, "mag_ned", _vector(self.mag_ned, 3, "mag_ned"))
+        object.__setattr__(self, "mag_body", vector(self.mag_body, 3, "mag_body"))
+        object.__setattr__(self, "cov_body", covariance(self.cov_body, 3, "mag cov_body"))
+        object.__setattr__(self, "mag_ned", vector(self.mag_ned, 3, "mag_ned"))
 
     @property
     def z(self) -> NDArray[np.float64]:

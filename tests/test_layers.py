@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1] / "polnav"
 #: that may not import each other)
 LAYERS = {
     "errors": 0,
-    "geometry": 1, "timeconv": 1, "parallel": 1, "progress": 1,
+    "geometry": 1, "timeconv": 1, "parallel": 1, "progress": 1, "checks": 1,
     "observations": 2, "imu": 2,
     "sun": 3, "sky": 4, "optics": 5, "camera": 6, "io": 7, "compass": 8,
     "filter": 9, "sim": 9,

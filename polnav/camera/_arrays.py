@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from polnav.errors import PolnavError
 
-__all__ = ["chunked", "last_axis", "number", "readonly"]
+__all__ = ["chunked", "last_axis", "readonly"]
 
 
 def last_axis(a: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
@@ -35,13 +35,3 @@ def chunked(fn: Callable[[NDArray], NDArray], a: NDArray, n_out: int, chunk: int
     for i in range(0, a.shape[0], chunk):
         out[i : i + chunk] = fn(a[i : i + chunk])
     return out
-
-
-def number(x: object, name: str) -> float:
-    """A finite real scalar as a float; PolnavError naming ``name`` otherwise."""
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
-        raise PolnavError(f"{name} must be a number, got {x!r}")
-    v = float(x)
-    if not np.isfinite(v):
-        raise PolnavError(f"{name} must be finite, got {x!r}")
-    return v

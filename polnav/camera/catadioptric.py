@@ -50,7 +50,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.camera._arrays import last_axis, number
+from polnav.camera._arrays import last_axis
+from polnav.checks import number
 from polnav.camera.lens import LensModel
 from polnav.camera.structured_inverse import StructuredInverse
 from polnav.errors import PolnavError

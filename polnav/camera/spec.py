@@ -20,7 +20,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from polnav.camera._arrays import number, readonly
+from polnav.camera._arrays import readonly
+from polnav.checks import number
 from polnav.camera.catadioptric import CatadioptricLens
 from polnav.camera.fisheye import FisheyeLens
 from polnav.camera.lens import LensModel, check_camera_matrix

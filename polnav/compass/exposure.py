@@ -20,6 +20,7 @@ from polnav.compass.ambiguity import SunChoice, resolve_sun, up_in_camera
 from polnav.compass.heading import NIGHT_ELEVATION_DEG, HeadingFix, heading_from_sun
 from polnav.compass.horizon import HorizonFix, estimate_roll_pitch
 from polnav.compass.sun_vector import SunFix, estimate_sun_vector
+from polnav.checks import vector
 from polnav.errors import PolnavError
 from polnav.observations import HeadingObservation, Observation, RollPitchObservation, SunObservation
 from polnav.sun import solar_position
@@ -141,7 +142,7 @@ def observe_exposure(camera: Camera, frames: list[np.ndarray], *, ephemeris: Eph
     if roll_pitch_rad is not None:
         tilt = RollPitchObservation(t=0.0, roll_pitch_rad=roll_pitch_rad, cov_rad2=roll_pitch_cov_rad2)
     if prior_sun_camera is not None:
-        prior_sun_camera = _unit(prior_sun_camera, "prior_sun_camera")
+        prior_sun_camera = vector(prior_sun_camera, 3, "prior_sun_camera", unit=True)
     if ephemeris is not None and ephemeris.is_night:
         reason = (f"night: the sun is {np.rad2deg(ephemeris.elevation_rad):.1f} deg high "
                   f"(below {NIGHT_ELEVATION_DEG:g})")
@@ -171,10 +172,3 @@ def observe_exposure(camera: Camera, frames: list[np.ndarray], *, ephemeris: Eph
         reason = heading.reason
     return CompassFix(fix, choice, horizon, heading, ephemeris, R, reason)
 
-
-def _unit(v: ArrayLike, name: str) -> NDArray[np.float64]:
-    a = np.asarray(v, dtype=np.float64)
-    n = float(np.linalg.norm(a)) if a.shape == (3,) else 0.0
-    if a.shape != (3,) or not np.isfinite(n) or n == 0.0:
-        raise PolnavError(f"{name} must be a finite non-zero 3-vector, got {np.asarray(v).tolist()}")
-    return a / n

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from polnav.checks import covariance, vector
 from polnav.errors import PolnavError
 from polnav.geometry import euler_zyx_to_matrix
 
@@ -40,23 +41,6 @@ class HeadingFix:
     reason: str | None = None
 
 
-def _unit3(v: ArrayLike, name: str) -> NDArray[np.float64]:
-    a = np.asarray(v, dtype=np.float64)
-    n = np.linalg.norm(a) if a.shape == (3,) else 0.0
-    if a.shape != (3,) or not np.isfinite(n) or n == 0:
-        raise PolnavError(f"{name} must be a finite non-zero 3-vector, got {np.asarray(v).tolist()}")
-    return a / n
-
-
-def _cov(c: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
-    C = np.asarray(c, dtype=np.float64)
-    if C.shape != (n, n) or not np.all(np.isfinite(C)):
-        raise PolnavError(f"{name} must be a finite {n}x{n} matrix, got shape {C.shape}")
-    if np.linalg.eigvalsh(0.5 * (C + C.T))[0] < -1e-12 * max(1.0, float(np.abs(C).max())):
-        raise PolnavError(f"{name} must be positive semi-definite")
-    return C
-
-
 def _tilt(roll_rad: float, pitch_rad: float) -> tuple[float, float]:
     r, p = float(roll_rad), float(pitch_rad)
     if not (np.isfinite(r) and np.isfinite(p)) or abs(r) > np.pi or abs(p) > 0.5 * np.pi:
@@ -72,11 +56,11 @@ def heading_from_sun(sun_body: ArrayLike, sun_ned: ArrayLike, roll_rad: float, p
     ``roll_pitch_cov`` the 2x2 covariance of (roll, pitch) (rad^2). Both are required: a heading
     levelled by an assumed attitude has the assumption's uncertainty (a zero matrix says the
     tilt is known exactly)."""
-    s_b = _unit3(sun_body, "sun_body")
-    s_n = _unit3(sun_ned, "sun_ned")
+    s_b = vector(sun_body, 3, "sun_body", unit=True)
+    s_n = vector(sun_ned, 3, "sun_ned", unit=True)
     roll_rad, pitch_rad = _tilt(roll_rad, pitch_rad)
-    C_s = _cov(cov_body, 3, "cov_body")
-    C_rp = _cov(roll_pitch_cov, 2, "roll_pitch_cov")
+    C_s = covariance(cov_body, 3, "cov_body")
+    C_rp = covariance(roll_pitch_cov, 2, "roll_pitch_cov")
     if np.rad2deg(np.arcsin(np.clip(-s_n[2], -1, 1))) < NIGHT_ELEVATION_DEG:
         return HeadingFix(False, reason=f"night: the sun is below {NIGHT_ELEVATION_DEG:g} deg elevation")
     level = euler_zyx_to_matrix(roll_rad, pitch_rad, 0.0)  # Ry(pitch) Rx(roll)

@@ -34,6 +34,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from polnav.checks import number
 from polnav.errors import PolnavError
 from polnav.optics.fresnel import ALUMINIUM_INDEX
 from polnav.optics.mirror_spec import MIRROR_PARAMETERS, MirrorSpec
@@ -189,7 +190,7 @@ class UniformMirror(Mirror):
 
     def __init__(self, tmax_rad: float, R_m: float):
         self._R = _positive(R_m, "uniform mirror rim radius R_m (metres)")
-        t = _finite(tmax_rad, "uniform mirror tmax_rad")
+        t = number(tmax_rad, "uniform mirror tmax_rad")
         if not 0 < t < math.pi / 2:
             raise PolnavError(
                 f"uniform mirror tmax_rad (normal zenith angle at the rim) must be in (0, pi/2) radians, "
@@ -306,7 +307,7 @@ class HyperbolicMirror(Mirror):
     """
 
     def __init__(self, e: float, h_m: float, R_m: float):
-        e = _finite(e, "hyperbolic mirror eccentricity e")
+        e = number(e, "hyperbolic mirror eccentricity e")
         if not e > 1:
             raise PolnavError(f"hyperbolic mirror eccentricity e must be > 1, got {e!r}")
         self._e = e
@@ -368,24 +369,15 @@ def mirror_from_spec(spec: MirrorSpec) -> Mirror:
     if shape == "spherical":
         return SphericalMirror(spec.R_m, spec.rim_m)
     if shape == "uniform":
-        return UniformMirror(math.radians(_finite(spec.tmax_deg, "uniform mirror tmax_deg")), spec.R_m)
+        return UniformMirror(math.radians(number(spec.tmax_deg, "uniform mirror tmax_deg")), spec.R_m)
     if shape == "parabolic":
         return ParabolicMirror(spec.h_m, spec.R_m)
     return HyperbolicMirror(spec.e, spec.h_m, spec.R_m)
 
 
 # -- helpers ------------------------------------------------------------------------------
-def _finite(x: object, what: str) -> float:
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
-        raise PolnavError(f"{what} must be a number, got {x!r}")
-    x = float(x)
-    if not math.isfinite(x):
-        raise PolnavError(f"{what} must be finite, got {x!r}")
-    return x
-
-
 def _positive(x: object, what: str) -> float:
-    v = _finite(x, what)
+    v = number(x, what)
     if not v > 0:
         raise PolnavError(f"{what} must be > 0, got {x!r}")
     return v

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from polnav.errors import PolnavError
 from polnav.geometry import tangent_basis, wrap_angle
 from polnav.observations import SunObservation, make_observation
-from polnav.sim._checks import check_seed, number
+from polnav.checks import number, seed as check_seed
 from polnav.sim.flight import Flight
 from polnav.sim.records import SimObservations, common_args, frame_times, outlier_mask, outlier_range
 
@@ -80,9 +80,9 @@ def sun_observations_along(t: ArrayLike, sun_body: ArrayLike, sun_ned: ArrayLike
         raise PolnavError(f"sun_body must have shape ({m}, 3) for {m} times, got {s.shape}")
     s = _unit_rows("sun_body", s, m)
     ref = _unit_rows("sun_ned", sun_ned, m)
-    sigma = number("sigma_deg", sigma_deg, 0.0, 90.0) * _DEG
-    frac = number("outlier_fraction", outlier_fraction, 0.0, 1.0)
-    lat = number("latency_s", latency_s, 0.0, 3600.0)
+    sigma = number(sigma_deg, "sigma_deg", 0.0, 90.0) * _DEG
+    frac = number(outlier_fraction, "outlier_fraction", 0.0, 1.0)
+    lat = number(latency_s, "latency_s", 0.0, 3600.0)
     lo, hi = outlier_range(outlier_range_deg)
     if not isinstance(seed, (int, np.integer)):
         if isinstance(seed, str) or not isinstance(seed, Sequence) or not seed:
@@ -92,7 +92,7 @@ def sun_observations_along(t: ArrayLike, sun_body: ArrayLike, sun_ned: ArrayLike
     else:
         check_seed(seed)
     if half_fov_deg is not None:
-        seen = -s[:, 2] >= np.cos(np.deg2rad(number("half_fov_deg", half_fov_deg, 0.0, 180.0)))
+        seen = -s[:, 2] >= np.cos(np.deg2rad(number(half_fov_deg, "half_fov_deg", 0.0, 180.0)))
         t, s = t[seen], s[seen]
         ref = ref[seen] if ref.ndim == 2 else ref
         m = len(t)
@@ -146,7 +146,7 @@ def heading_observations(flight: Flight, rate_hz: float = 10.0, sigma_deg: float
     of :func:`polnav.compass.heading.heading_from_sun` for an isotropic sun error and known
     roll/pitch), per exposure. Outliers: off by ``outlier_range_deg`` with a random sign."""
     if sigma_deg is None:
-        sun_sigma = number("sun_sigma_deg", sun_sigma_deg, 0.0, 90.0, lo_open=True)
+        sun_sigma = number(sun_sigma_deg, "sun_sigma_deg", 0.0, 90.0, lo_open=True)
         _, frac, lat = common_args(sun_sigma, outlier_fraction, latency_s, seed)
         t = frame_times(flight, rate_hz, t0_s)
         _, elev = flight.sun_ned_at(t)
@@ -175,8 +175,8 @@ def roll_pitch_observations(flight: Flight, rate_hz: float = 10.0,
     skyline of trees, buildings and hills, slowly changing as the vehicle flies and turns),
     added to the white noise."""
     s, frac, lat = common_args(sigma_deg, outlier_fraction, latency_s, seed)
-    ts = number("terrain_sigma_deg", terrain_sigma_deg, 0.0, 90.0) * _DEG
-    tc = number("terrain_corr_s", terrain_corr_s, 0.0, 1e6, lo_open=True)
+    ts = number(terrain_sigma_deg, "terrain_sigma_deg", 0.0, 90.0) * _DEG
+    tc = number(terrain_corr_s, "terrain_corr_s", 0.0, 1e6, lo_open=True)
     t = frame_times(flight, rate_hz, t0_s)
     truth = flight.euler_at(t)[:, :2]
     obs = _scalar_like(t, truth, np.full(truth.shape, s), "roll_pitch", frac, outlier_range_deg, lat, seed)

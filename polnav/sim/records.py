@@ -7,7 +7,7 @@ from numpy.typing import NDArray
 
 from polnav.errors import PolnavError
 from polnav.observations import Observation
-from polnav.sim._checks import check_seed, number
+from polnav.checks import number, seed as check_seed
 from polnav.sim.flight import Flight
 
 __all__ = ["SimObservations", "common_args", "frame_times", "outlier_mask", "outlier_range"]
@@ -42,17 +42,17 @@ class SimObservations(list):
 
 def frame_times(flight: Flight, rate_hz: float, t0_s: float = 0.0) -> NDArray[np.float64]:
     """Exposure times ``t0_s + k / rate_hz`` within the flight (s)."""
-    r = number("rate_hz", rate_hz, 0.0, flight.imu_rate_hz, lo_open=True)
-    start = number("t0_s", t0_s, 0.0, float(flight.t[-1]))
+    r = number(rate_hz, "rate_hz", 0.0, flight.imu_rate_hz, lo_open=True)
+    start = number(t0_s, "t0_s", 0.0, float(flight.t[-1]))
     k = np.arange(int(np.floor((flight.t[-1] - start) * r + 1e-9)) + 1)
     return flight.t[0] + start + k / r
 
 
 def common_args(sigma_deg: float, outlier_fraction: float, latency_s: float, seed: int) -> tuple[float, float, float]:
     """The synthesizers' shared arguments checked: ``(sigma (rad), outlier fraction, latency (s))``."""
-    sigma = number("sigma_deg", sigma_deg, 0.0, 90.0, lo_open=True) * _DEG
-    frac = number("outlier_fraction", outlier_fraction, 0.0, 1.0)
-    lat = number("latency_s", latency_s, 0.0, 3600.0)
+    sigma = number(sigma_deg, "sigma_deg", 0.0, 90.0, lo_open=True) * _DEG
+    frac = number(outlier_fraction, "outlier_fraction", 0.0, 1.0)
+    lat = number(latency_s, "latency_s", 0.0, 3600.0)
     check_seed(seed)
     return sigma, frac, lat
 
@@ -66,7 +66,7 @@ def outlier_mask(m: int, frac: float, rng: np.random.Generator) -> NDArray[np.bo
 
 def outlier_range(outlier_range_deg: tuple[float, float]) -> tuple[float, float]:
     """``(low, high)`` in degrees, ``0 <= low <= high <= 180``."""
-    lo, hi = (number("outlier_range_deg", x, 0.0, 180.0) for x in outlier_range_deg)
+    lo, hi = (number(x, "outlier_range_deg", 0.0, 180.0) for x in outlier_range_deg)
     if lo > hi:
         raise PolnavError(f"outlier_range_deg must be (low, high) with low <= high, got {outlier_range_deg}")
     return lo, hi

@@ -11,7 +11,7 @@ from polnav.camera.camera import Camera
 from polnav.camera.render import NoiseSpec, Scene, render_frames
 from polnav.compass.exposure import Ephemeris, observe_exposure
 from polnav.errors import PolnavError
-from polnav.sim._checks import number
+from polnav.checks import number
 from polnav.sim.flight import Flight
 from polnav.sim.records import SimObservations, common_args, frame_times
 from polnav.sky.rayleigh import RayleighSky
@@ -41,7 +41,7 @@ def rendered_observations(flight: Flight, camera: Camera, rate_hz: float = 10.0,
     if not isinstance(camera, Camera):
         raise PolnavError(f"camera must be a polnav Camera, got {type(camera).__name__}")
     _, _, lat = common_args(1.0, 0.0, latency_s, seed)
-    k_out = number("outlier_sigmas", outlier_sigmas, 0.0, 1e6, lo_open=True)
+    k_out = number(outlier_sigmas, "outlier_sigmas", 0.0, 1e6, lo_open=True)
     t = frame_times(flight, rate_hz, t0_s)
     if max_frames is not None:
         if isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 1:

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from polnav.errors import PolnavError
 from polnav.geometry import STANDARD_GRAVITY_M_S2
 from polnav.imu import ICM42688P, IMU_DATASHEETS, ImuDatasheet
-from polnav.sim._checks import check_seed, number
+from polnav.checks import number, seed as check_seed
 from polnav.sim.flight import DEFAULT_ALT_M, DEFAULT_LAT_DEG, DEFAULT_LON_DEG, DEFAULT_START, Flight, Segment
 from polnav.sim.imu_model import sample_imu, vibration
 from polnav.timeconv import to_posix_seconds
@@ -121,22 +121,22 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
     :func:`polnav.timeconv.to_posix_seconds` takes) of ``t = 0``; ``lat_deg``, ``lon_deg``
     (east), ``alt_m``: where, for the ephemeris.
     """
-    duration = number("duration_s", duration_s, 0.0, 86400.0, lo_open=True)
-    rate = number("imu_rate_hz", imu_rate_hz, 0.0, 100000.0, lo_open=True)
-    max_bank = number("max_bank_deg", max_bank_deg, 0.0, 70.0)
-    max_pitch = number("max_pitch_deg", max_pitch_deg, 0.0, 45.0)
-    vib = number("vibration_m_s2", vibration_m_s2, 0.0, 1000.0)
-    speed = number("speed_m_s", speed_m_s, 0.0, 1000.0, lo_open=True)
-    level_start = number("level_start_s", level_start_s, 0.0, 86400.0)
-    roll_rate = number("max_roll_rate_deg_s", max_roll_rate_deg_s, 0.0, 1000.0, lo_open=True) * _DEG
-    pitch_rate = number("max_pitch_rate_deg_s", max_pitch_rate_deg_s, 0.0, 1000.0, lo_open=True) * _DEG
+    duration = number(duration_s, "duration_s", 0.0, 86400.0, lo_open=True)
+    rate = number(imu_rate_hz, "imu_rate_hz", 0.0, 100000.0, lo_open=True)
+    max_bank = number(max_bank_deg, "max_bank_deg", 0.0, 70.0)
+    max_pitch = number(max_pitch_deg, "max_pitch_deg", 0.0, 45.0)
+    vib = number(vibration_m_s2, "vibration_m_s2", 0.0, 1000.0)
+    speed = number(speed_m_s, "speed_m_s", 0.0, 1000.0, lo_open=True)
+    level_start = number(level_start_s, "level_start_s", 0.0, 86400.0)
+    roll_rate = number(max_roll_rate_deg_s, "max_roll_rate_deg_s", 0.0, 1000.0, lo_open=True) * _DEG
+    pitch_rate = number(max_pitch_rate_deg_s, "max_pitch_rate_deg_s", 0.0, 1000.0, lo_open=True) * _DEG
     if not isinstance(imu, ImuDatasheet):
         raise PolnavError(f"imu must be a polnav.imu.ImuDatasheet (e.g. one of {', '.join(IMU_DATASHEETS)}), "
                           f"got {imu!r}")
     seed = check_seed(seed)
-    lat = number("lat_deg", lat_deg, -90.0, 90.0)
-    lon = number("lon_deg", lon_deg, -180.0, 180.0)
-    alt = number("alt_m", alt_m, -500.0, 20000.0)
+    lat = number(lat_deg, "lat_deg", -90.0, 90.0)
+    lon = number(lon_deg, "lon_deg", -180.0, 180.0)
+    alt = number(alt_m, "alt_m", -500.0, 20000.0)
     t0 = float(np.asarray(to_posix_seconds(start_time), dtype=np.float64).reshape(-1)[0])
     n = round(duration * rate)
     if n < 2:
@@ -145,7 +145,7 @@ def simulate_flight(duration_s: float = 60.0, imu_rate_hz: float = 400.0, seed: 
     plan_rng, vib_rng, imu_rng, sens_rng = (np.random.default_rng(s)
                                             for s in np.random.SeedSequence(int(seed)).spawn(4))
     yaw0 = (float(plan_rng.uniform(-180.0, 180.0)) if initial_yaw_deg is None
-            else number("initial_yaw_deg", initial_yaw_deg, -360.0, 360.0)) * _DEG
+            else number(initial_yaw_deg, "initial_yaw_deg", -360.0, 360.0)) * _DEG
     segs = _plan(n / rate, plan_rng, max_bank, max_pitch, level_start)
 
     # n + 1 attitude points tt = -dt, 0, dt, ..., (n - 1) dt: the samples are tt[1:] (t[0] = 0)
