@@ -9,6 +9,7 @@ import contextlib
 import datetime as dt
 import io
 import math
+import warnings
 from pathlib import Path
 from unittest import mock
 
@@ -28,21 +29,29 @@ GOOD_TIME = "2012-07-03T09:30:00Z"
 
 
 def run(argv: list[str]) -> tuple[int, str, str]:
+    """``cli.main(argv)``: exit code (or the exception that escaped), stdout, stderr. Python
+    warnings are added to stderr as the command would print them (pytest would hide them)."""
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
+            warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         try:
             rc = cli.main(argv)
         except SystemExit as exc:  # main should return, not exit
             rc = ("SystemExit", exc.code)
         except Exception as exc:  # a traceback: the caller tells a known bug from a new one
             rc = exc
-    return rc, out.getvalue(), err.getvalue()
+    shown = "".join(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line) for w in caught)
+    return rc, out.getvalue(), shown + err.getvalue()
 
 
-def known_exception(target: str, rc, argv: list[str]) -> bool:
+def known_exception(target: str, rc, argv: list[str], err: str = "") -> bool:
     """An exception out of main() that is a known bug (counted; see its xfail test)."""
     if rc != 2 and any(a.endswith("=--") for a in argv):  # whatever it then does, it is that bug
         known_bug(target, "test_option_equals_double_dash_is_a_usage_error")
+        return True
+    if rc == 2 and "RuntimeWarning: overflow encountered" in err:
+        known_bug(target, "test_overflowing_camera_rotation_is_one_error_line")
         return True
     if isinstance(rc, ValueError) and "has an empty name" in str(rc):
         known_bug(target, "test_estimate_empty_frame_name_on_stack_camera")
@@ -108,7 +117,7 @@ def test_fuzz_cli_sun(data):
     argv = ["sun", *options(data.draw, SUN_OPTIONS)] + (["--json"] if data.draw(st.booleans(), "json") else [])
     cases(T)
     rc, out, err = run(argv)
-    if known_exception(T, rc, argv):
+    if known_exception(T, rc, argv, err):
         return
     check_exit(T, "sun", argv, rc, err)
     if rc == 2:
@@ -179,7 +188,7 @@ def test_fuzz_cli_render(files, data):
     argv = ["render", *options(data.draw, spec, )]
     cases(T)
     rc, stdout, err = run(argv)
-    if known_exception(T, rc, argv):
+    if known_exception(T, rc, argv, err):
         return
     check_exit(T, "render", argv, rc, err)
     if rc == 2:
@@ -215,7 +224,7 @@ def test_fuzz_cli_estimate(files, data):
     argv = ["estimate", *frames, *options(data.draw, spec), "--json"]
     cases(T)
     rc, out, err = run(argv)
-    if known_exception(T, rc, argv):
+    if known_exception(T, rc, argv, err):
         return
     check_exit(T, "estimate", argv, rc, err)
     if rc == 2:
@@ -247,7 +256,7 @@ def test_fuzz_cli_estimate_text_output(files, data):
         "--lat": (None, number_text()), "--lon": (None, number_text())})]
     cases(T)
     rc, out, err = run(argv)
-    if known_exception(T, rc, argv):
+    if known_exception(T, rc, argv, err):
         return
     check_exit(T, "estimate", argv, rc, err)
     if rc == 2:
@@ -278,7 +287,7 @@ def test_fuzz_cli_demo_arguments(tmp_path_factory, data):
     cases(T)
     with mock.patch("polnav.demo.run_demo", lambda *a, **k: calls.append((a, k))):
         rc, out, err = run(argv)
-    if known_exception(T, rc, argv):
+    if known_exception(T, rc, argv, err):
         return
     check_exit(T, "demo", argv, rc, err)
     if rc == 2:
@@ -309,7 +318,7 @@ def test_fuzz_cli_bench_arguments(names, repeat):
     cases(T)
     with mock.patch("polnav.bench.run_benchmarks", lambda *a, **k: calls.append((a, k))):
         rc, out, err = run(argv)
-    if known_exception(T, rc, argv):
+    if known_exception(T, rc, argv, err):
         return
     check_exit(T, "bench", argv, rc, err)
     if rc == 2:
@@ -337,3 +346,10 @@ def test_estimate_empty_frame_name_on_stack_camera(files):
 def test_option_equals_double_dash_is_a_usage_error():
     rc, out, err = run(["sun", "--time", GOOD_TIME, "--lat=--", "--lon", "4"])
     assert rc == 2 and err.startswith("polnav sun: error:") and len(err.splitlines()) == 1
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: a camera file whose R_body_camera holds 1e308 prints numpy's "
+                   "'RuntimeWarning: overflow encountered in matmul' (two lines) before the one error line")
+def test_overflowing_camera_rotation_is_one_error_line(files):
+    rc, out, err = run(["estimate", files["sky"], "--camera", files["overflow"]])
+    assert rc == 2 and len(err.splitlines()) == 1, err
