@@ -182,8 +182,10 @@ class DataFlashFile:
         return rows.view(f.dtype).reshape(-1)
 
     def columns(self, name: str) -> dict[str, np.ndarray] | None:
-        """Columns of message ``name``: numbers as float64 in the log's units with the
-        format character's or FMTU's multiplier applied; text as str arrays."""
+        """Columns of message ``name`` as the log's engineering values: numbers as float64
+        with the format character's own multiplier applied (``c`` centi-units -> units,
+        ``L`` degE7 -> degrees), others raw (``TimeUS`` µs, ``GMS`` ms, ``MagX`` mGauss);
+        text as str arrays. :meth:`base` applies the FMTU multiplier."""
         rec = self.raw(name)
         if rec is None:
             return None
@@ -194,17 +196,26 @@ class DataFlashFile:
             if ch in "nNZ":
                 out[c] = np.array([_text(x) for x in v.tolist()], dtype=object)
                 continue
-            if ch == "a":
-                out[c] = v.astype(np.float64)
-                continue
             v = v.astype(np.float64)
             mult = FORMAT_CHARS[ch][1]
-            if mult is None:
-                mult = f.mults.get(c)
-            if mult is not None and mult != 1.0 and c not in ("TimeUS", "TimeMS"):
+            if mult is not None:
                 v = v * mult
             out[c] = v
         return out
+
+    def base(self, name: str, column: str, v: np.ndarray, default_mult: float) -> np.ndarray:
+        """``v`` (from :meth:`columns`) in the column's base unit (FMTU's unit without prefix):
+        unchanged when the format character carried the multiplier, times the FMTU
+        multiplier when the log has one, else times ``default_mult`` (what ArduPilot logs
+        without FMTU used)."""
+        f = self.by_name[name]
+        ch = f.format[f.columns.index(column)]
+        if FORMAT_CHARS[ch][1] is not None:
+            return v
+        if column in f.mults:
+            m = f.mults[column]
+            return v if m is None else v * m
+        return v * default_mult
 
     def unit(self, name: str, column: str) -> str | None:
         f = self.by_name.get(name)
@@ -274,11 +285,14 @@ def _instances(df: DataFlashFile, base: str, inst_col: str) -> list[tuple[int, s
 
 
 def _angle_rad(df: DataFlashFile, msg: str, col: str, v: np.ndarray) -> np.ndarray:
-    """An angle column in radians, by the log's unit: degrees unless FMTU says radians."""
+    """An angle column in radians, by the log's FMTU unit and multiplier: degrees (``d``,
+    heading ``h``) unless it says radians; without FMTU, degrees (``c`` centidegrees scaled by
+    the format character)."""
+    v = df.base(msg, col, v, 1.0)
     u = df.unit(msg, col)
     if u in ("rad", "r"):
         return v
-    return v * _DEG  # 'd' / 'h' (degrees, heading degrees), and old logs' centidegree 'c'
+    return v * _DEG
 
 
 def read_dataflash(path) -> FlightLog:
@@ -354,8 +368,10 @@ def _read(df: DataFlashFile, notes: list[str]) -> FlightLog:
             notes.append(f"{name}: lacks gyro or accelerometer columns, left out")
             continue
         imu = make_imu(f"IMU[{k}]", k, name, _time_s(c),
-                       np.stack([c["GyrX"], c["GyrY"], c["GyrZ"]], -1),
-                       np.stack([c["AccX"], c["AccY"], c["AccZ"]], -1), notes)
+                       np.stack([df.base(name, a, c[a], 1.0) for a in ("GyrX", "GyrY", "GyrZ")],
+                                -1),
+                       np.stack([df.base(name, a, c[a], 1.0) for a in ("AccX", "AccY", "AccZ")],
+                                -1), notes)
         if imu is not None:
             imus.append(imu)
             h = 1.0
@@ -415,14 +431,11 @@ def _read(df: DataFlashFile, notes: list[str]) -> FlightLog:
         if not _need(c, name, "MagX", "MagY", "MagZ"):
             continue
         unit = df.unit(name, "MagX")
-        f = df.by_name[name]
-        mu = f.mults.get("MagX")
-        if unit is None:   # no FMTU: ArduPilot logs MagX in milligauss
-            scale, logged = 0.1, "mGauss"
-            vals = np.stack([c["MagX"], c["MagY"], c["MagZ"]], -1) * scale
-        elif unit in ("G", "Gauss"):
-            vals = np.stack([c["MagX"], c["MagY"], c["MagZ"]], -1) * 100.0  # gauss -> uT
-            logged = "mGauss" if mu == 1e-3 else "gauss"
+        mu = df.by_name[name].mults.get("MagX", 1e-3)
+        if unit in (None, "G", "Gauss"):  # no FMTU: ArduPilot logs MagX in milligauss
+            vals = np.stack([df.base(name, k, c[k], 1e-3) for k in ("MagX", "MagY", "MagZ")],
+                            -1) * 100.0  # gauss -> uT
+            logged = {1e-3: "mGauss", 1.0: "gauss"}.get(mu, f"{mu:g} gauss")
         else:
             notes.append(f"{name}: unknown unit {unit!r}, left out")
             continue
@@ -442,7 +455,8 @@ def _read(df: DataFlashFile, notes: list[str]) -> FlightLog:
                 notes.append("GPS dates after the leap-second table's end of validity: "
                              f"GPS - UTC taken as {leap_in[-1]} s")
             gps = make_gps(f"{name}[{k}]" if name == "GPS" and "I" in c else name, _time_s(c),
-                           utc, c["Lat"], c["Lng"], c["Alt"], c["Status"].astype(int),
+                           utc, c["Lat"], c["Lng"], df.base(name, "Alt", c["Alt"], 1.0),
+                           c["Status"].astype(int),
                            int(leap_in[-1]) if leap_in else None,
                            "GPS week and ms of week (GWk, GMS: GPS time), minus the leap "
                            "seconds in force then (polnav.io.logs.gps_time.LEAP_SECONDS)", notes)
