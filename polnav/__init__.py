@@ -19,11 +19,13 @@ __version__ = "0.1.0"
 
 _EXPORTS = {
     "polnav.sun": ("solar_position",),
-    "polnav.geometry": ("euler_zyx_to_matrix", "matrix_to_euler_zyx", "direction_ned"),
+    "polnav.geometry": ("euler_zyx_to_matrix", "matrix_to_euler_zyx", "quat_from_euler_zyx", "euler_zyx_from_quat",
+                        "direction_ned"),
     "polnav.sky": ("RayleighSky", "BerrySky", "CloudySky"),
     "polnav.camera": ("Camera", "Scene", "NoiseSpec", "render_frames", "stokes_image", "default_fisheye_spec",
                       "default_pinhole_spec", "default_catadioptric_spec"),
     "polnav.io": ("read_camera", "write_camera", "read_frame", "write_frame"),
+    "polnav.io.logs": ("read_log", "FlightLog"),
     "polnav.compass": ("Ephemeris", "observe_exposure", "estimate_sun_vector", "estimate_roll_pitch",
                        "heading_from_sun"),
     "polnav.observations": ("SunObservation", "HeadingObservation", "RollPitchObservation", "GravityObservation",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
 
@@ -78,6 +79,24 @@ def matrix_to_euler_zyx(R_nb: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
     roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
     yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
     return roll, pitch, yaw
+
+
+def quat_from_euler_zyx(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> NDArray[np.float64]:
+    """``q_nb`` (..., 4), scalar-first, ``w >= 0``, of ``R_nb = Rz(yaw) Ry(pitch) Rx(roll)``
+    (scipy's intrinsic ``"ZYX"``)."""
+    r, p, y = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (roll_rad, pitch_rad, yaw_rad)))
+    ypr = np.stack([y.ravel(), p.ravel(), r.ravel()], axis=-1)
+    q = Rotation.from_euler("ZYX", ypr).as_quat(scalar_first=True)
+    q = np.where(q[:, :1] < 0, -q, q)
+    return q.reshape(r.shape + (4,))
+
+
+def euler_zyx_from_quat(q_nb: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+    """ZYX ``(roll, pitch, yaw)`` in radians of scalar-first ``q_nb`` (..., 4); yaw in (-pi, pi]."""
+    q = np.asarray(q_nb, dtype=np.float64)
+    ypr = Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_euler("ZYX")
+    shape = q.shape[:-1]
+    return ypr[:, 2].reshape(shape), ypr[:, 1].reshape(shape), ypr[:, 0].reshape(shape)
 
 
 def direction_ned(zenith_rad: ArrayLike, azimuth_rad: ArrayLike) -> NDArray[np.float64]:

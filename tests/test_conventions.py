@@ -91,3 +91,21 @@ def test_sony_dofp_pattern_rows_top_to_bottom(deg):
     S = stokes_from_aop_dop(1.0, np.deg2rad(deg), 1.0)
     raw = analyzer_intensity(S, layout.angle_map(2, 2))
     assert np.isclose(cell[np.unravel_index(np.argmax(raw), raw.shape)], deg)
+
+
+def test_euler_quaternion_pair_matches_the_zyx_matrix_and_inverts():
+    """quat_from_euler_zyx is the scalar-first q_nb of Rz(yaw) Ry(pitch) Rx(roll), w >= 0, and
+    euler_zyx_from_quat inverts it (checked against the hand-written ZYX matrix)."""
+    from scipy.spatial.transform import Rotation
+
+    from polnav.geometry import euler_zyx_from_quat, euler_zyx_to_matrix, quat_from_euler_zyx
+
+    rng = np.random.default_rng(4)
+    r, y = rng.uniform(-np.pi, np.pi, (2, 200))
+    p = rng.uniform(-1.5, 1.5, 200)
+    q = quat_from_euler_zyx(r, p, y)
+    assert q.shape == (200, 4) and np.all(q[:, 0] >= 0)
+    R = Rotation.from_quat(q, scalar_first=True).as_matrix()
+    np.testing.assert_allclose(R, euler_zyx_to_matrix(r, p, y), atol=1e-12)
+    r2, p2, y2 = euler_zyx_from_quat(q)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (np.stack([r2, p2, y2]) - np.stack([r, p, y])))), 0, atol=1e-9)

@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from logwriters import G, Truth, write_dataflash, write_tlog
 from polnav.errors import PolnavError
 from polnav.io.logs import (FlightLog, detect_format, gps_to_utc, leap_seconds_at, read_log)
-from polnav.io.logs._rot import quat_to_euler
+from polnav.geometry import euler_zyx_from_quat
 
 LOGS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "logs"
 needs_logs = pytest.mark.skipif(not LOGS.is_dir(),
@@ -247,7 +247,7 @@ def test_real_dataflash():
     assert f[:, 2].mean() < -9.5  # FRD: at rest the specific force points up, -z
     # AHR2 logs Euler angles and the quaternion in one message: they must agree
     ahr2 = next(a for a in log.attitudes if a.source == "AHR2")
-    r, p, y = quat_to_euler(ahr2.q_nb)
+    r, p, y = euler_zyx_from_quat(ahr2.q_nb)
     assert max(_ang(r, ahr2.roll).max(), _ang(p, ahr2.pitch).max(),
                _ang(y, ahr2.yaw).max()) < np.radians(0.02)
     # ATT (centidegrees) against the EKF2 quaternion of core 0: the same attitude within degrees

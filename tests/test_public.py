@@ -11,7 +11,7 @@ import pytest
 import polnav
 
 PACKAGES = ["polnav", "polnav.camera", "polnav.compass", "polnav.filter", "polnav.sky", "polnav.sim", "polnav.io",
-            "polnav.optics", "polnav.sun", "polnav.observations", "polnav.pipeline"]
+            "polnav.optics", "polnav.sun", "polnav.observations", "polnav.pipeline", "polnav.io.logs"]
 
 
 @pytest.mark.parametrize("name", PACKAGES)

@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 from polnav.errors import PolnavError
 from polnav.io.logs._clean import (ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S, MAG_LIMIT_UT,
                                    clean_stream)
-from polnav.io.logs._rot import canonical, euler_to_quat, quat_to_euler, wrap_pi
+from polnav.geometry import euler_zyx_from_quat, quat_from_euler_zyx, wrap_angle
 from polnav.io.logs.model import (Attitude, FlightLog, GpsTrack, Identity, ImuInstance,
                                   LogEvent, MagInstance, TimeMapping)
 
@@ -66,20 +66,22 @@ def make_attitude(source: str, t, notes: list[str], q=None, euler=None) -> Attit
     if t.size == 0:
         return None
     if q is not None:
-        qq = canonical(vals["q"][keep])
+        qq = vals["q"][keep]
+        qq = qq / np.linalg.norm(qq, axis=1, keepdims=True)
+        qq = np.where(qq[:, :1] < 0, -qq, qq)  # q and -q are one rotation: w >= 0
         if euler is not None:
             e = vals["euler"][keep]
-            roll, pitch, yaw = e[:, 0], e[:, 1], wrap_pi(e[:, 2])
+            roll, pitch, yaw = e[:, 0], e[:, 1], wrap_angle(e[:, 2])
             logged = "both"
         else:
-            roll, pitch, yaw = quat_to_euler(qq)
+            roll, pitch, yaw = euler_zyx_from_quat(qq)
             logged = "quaternion"
     else:
         e = vals["euler"][keep]
-        roll, pitch, yaw = e[:, 0], e[:, 1], wrap_pi(e[:, 2])
-        qq = euler_to_quat(roll, pitch, yaw)
+        roll, pitch, yaw = e[:, 0], e[:, 1], wrap_angle(e[:, 2])
+        qq = quat_from_euler_zyx(roll, pitch, yaw)
         logged = "euler"
-    return Attitude(source=source, t=t, q_nb=qq, roll=roll, pitch=pitch, yaw=wrap_pi(yaw),
+    return Attitude(source=source, t=t, q_nb=qq, roll=roll, pitch=pitch, yaw=wrap_angle(yaw),
                     logged=logged)
 
 
