@@ -28,7 +28,6 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from polnav.camera.camera import Camera
 from polnav.camera.inverse import stokes_image
@@ -38,7 +37,7 @@ from polnav.errors import PolnavError
 from polnav.compass.exposure import CompassFix, Ephemeris
 from polnav.estimate import fix_record
 from polnav.filter import AttitudeFilter
-from polnav.geometry import matrix_to_euler_zyx, wrap_angle_deg
+from polnav.geometry import euler_zyx_from_quat, wrap_angle_deg
 from polnav.pipeline import CompassStage, FrameEvent, Pipeline, gravity_block, imu_samples
 from polnav.sim import simulate_flight
 from polnav.io import read_camera, write_camera
@@ -130,7 +129,7 @@ def run_demo(out_dir: str | Path = "logs/demo", n_frames: int | None = None, cam
     pipe = Pipeline(filt, compass=stage, gravity_every=gravity_block(flight.t, 50.0))
     hist = pipe.run(imu_samples(flight.t, flight.gyro_meas, flight.acc_meas), camera_frames())
     q_true = flight.q_at(hist.t)
-    e_true = np.rad2deg(np.column_stack(matrix_to_euler_zyx(Rotation.from_quat(q_true, scalar_first=True).as_matrix())))
+    e_true = np.rad2deg(np.column_stack(euler_zyx_from_quat(q_true)))
     err = wrap_angle_deg(hist.euler_deg - e_true)
     settle = min(DEMO_SETTLE_S, duration / 2)
     m = hist.t >= settle
