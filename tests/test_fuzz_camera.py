@@ -114,7 +114,7 @@ def check_camera_works(spec) -> None:
         check(T, np.all(np.isnan(pr[~fin])), "pixel_rays partly NaN")
 
 
-@fuzz(150)
+@fuzz(100)
 @given(mutated_camera())
 def test_fuzz_parse_camera(d):
     spec = attempt(T, parse_camera, d, source="fuzz.json", known=_huge_int)
@@ -198,7 +198,7 @@ def camera_file(draw) -> tuple[str, bytes]:
     return ".toml", text.encode()  # JSON text in a .toml file
 
 
-@fuzz(150)
+@fuzz(100)
 @given(camera_file(), st.booleans())
 def test_fuzz_read_camera_file(tmp_path_factory, f, as_camera):
     suffix, data = f

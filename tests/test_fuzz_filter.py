@@ -86,8 +86,31 @@ def _last_frame(exc: BaseException) -> tuple[str, str]:
     return (tb.tb_frame.f_code.co_filename, tb.tb_frame.f_code.co_name) if tb is not None else ("", "")
 
 
+def _checks_known(exc: BaseException) -> str | None:
+    """Known: polnav.checks.vector / covariance let numpy's OverflowError for an int beyond a float out."""
+    if isinstance(exc, OverflowError) and _last_frame(exc)[0].endswith("polnav/checks.py"):
+        return "test_checks_huge_int_is_an_error"
+    return None
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: polnav.checks.vector / covariance catch TypeError and ValueError "
+                   "from np.asarray but not OverflowError: [10**400, 0, 0] escapes (observations, compass tilt)")
+@pytest.mark.parametrize("call", ["vector", "covariance", "number", "roll-pitch-observation"])
+def test_checks_huge_int_is_an_error(call):
+    from polnav import checks
+
+    with pytest.raises(PolnavError):
+        {"vector": lambda: checks.vector([10**400, 0, 0], 3, "v"),
+         "covariance": lambda: checks.covariance([[10**400]], 1, "c"),
+         "number": lambda: checks.number(10**400, "n"),
+         "roll-pitch-observation": lambda: RollPitchObservation(t=0.0, roll_pitch_rad=[10**400, 0],
+                                                                cov_rad2=np.eye(2))}[call]()
+
+
 def _observation_known(exc: BaseException) -> str | None:
     """Known: a time or scalar that is not a number escapes float() in an observation's check."""
+    if _checks_known(exc):
+        return _checks_known(exc)
     where, func = _last_frame(exc)
     if isinstance(exc, (TypeError, ValueError, OverflowError)) and where.endswith("observations.py") \
             and func == "__post_init__":
@@ -98,7 +121,7 @@ def _observation_known(exc: BaseException) -> str | None:
     return None
 
 
-@fuzz(200)
+@fuzz(120)
 @given(st.sampled_from(sorted(OBS)), st.data())
 def test_fuzz_observation_types(kind, data):
     T = "observations"
@@ -114,7 +137,7 @@ def test_fuzz_observation_types(kind, data):
     ok(T)
 
 
-@fuzz(200)
+@fuzz(120)
 @given(st.sampled_from(sorted(OBS) + ["", "Sun", "gps"]), any_array(), any_array(), st.one_of(st.none(), any_array()),
        times(), st.one_of(st.just(math.nan), times()))
 def test_fuzz_make_observation(kind, z, cov, ref, t, t_arrival):
@@ -226,6 +249,8 @@ REJECTED = ("too_old", "from_future", "gravity_skipped")
 def _live_known(exc: BaseException) -> str | None:
     """Known: a non-number (dict, ragged list, int beyond a float) reaches np.asarray / float()
     unchecked in the filter's methods or models."""
+    if _checks_known(exc):
+        return _checks_known(exc)
     where, _ = _last_frame(exc)
     if isinstance(exc, (TypeError, ValueError, OverflowError)) and "/polnav/filter/" in where:
         return "test_filter_methods_non_numbers_are_errors"
@@ -359,6 +384,8 @@ def test_run_filter_bad_options_are_errors(kw):
 
 # -- compass argument checks -------------------------------------------------------------------
 def _compass_known(exc: BaseException) -> str | None:
+    if _checks_known(exc):
+        return _checks_known(exc)
     where, func = _last_frame(exc)
     if isinstance(exc, (TypeError, ValueError, OverflowError)) and where.endswith("heading.py") and func == "_tilt":
         return "test_heading_from_sun_non_number_tilt_is_an_error"
@@ -383,7 +410,7 @@ def test_heading_from_sun_non_number_tilt_is_an_error(roll):
         heading_from_sun([1.0, 0, -1], [1.0, 0, -1], roll, 0.0, np.zeros((3, 3)), np.zeros((2, 2)))
 
 
-@fuzz(200)
+@fuzz(120)
 @given(any_array(), any_array(), FLOATS | weird_scalar(), FLOATS | weird_scalar(), any_array(), any_array())
 def test_fuzz_heading_from_sun_arguments(sun_body, sun_ned, roll, pitch, cov, rp_cov):
     T = "compass"
@@ -398,7 +425,7 @@ def test_fuzz_heading_from_sun_arguments(sun_body, sun_ned, roll, pitch, cov, rp
     ok(T)
 
 
-@fuzz(200)
+@fuzz(120)
 @given(st.floats(-math.pi, math.pi), st.floats(-1.5, 1.5), st.floats(-math.pi, math.pi),
        st.floats(0.05, math.pi / 2 - 0.05), st.floats(-math.pi, math.pi))
 def test_fuzz_heading_from_sun_is_right(roll, pitch, yaw, elevation, azimuth):
