@@ -73,3 +73,23 @@ def test_sigterm_ends_the_demo_cleanly(tmp_path):
     _, err = proc.communicate(timeout=10)
     assert time.monotonic() - t0 < 2.0
     assert proc.returncode == 130 and "polnav demo: interrupted" in err and "Traceback" not in err
+
+
+def test_a_worker_that_dies_ends_the_run_with_the_reason_not_a_hang(tmp_path):
+    script = tmp_path / "die.py"
+    script.write_text(f"""
+import os, signal, sys, time
+sys.path.insert(0, {str(ROOT)!r})
+from sims.pool import map_jobs
+
+def job(x):
+    if x == 1:
+        os.kill(os.getpid(), signal.SIGKILL)  # as the out-of-memory killer would
+    time.sleep(0.2)
+    return x
+
+if __name__ == "__main__":
+    map_jobs(job, list(range(4)), 2, "jobs")
+""")
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and "a worker process died" in proc.stderr and "Traceback" not in proc.stderr
