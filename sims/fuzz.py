@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
             cmd += ["-n", str(args.workers)]
         if args.k:
             cmd += ["-k", args.k]
-        print("$ POLNAV_FUZZ_EXAMPLES=%d %s" % (args.examples, " ".join(cmd[1:])), flush=True)
+        print("$ POLNAV_FUZZ_EXAMPLES=%d python %s" % (args.examples, " ".join(cmd[1:])), flush=True)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
