@@ -12,14 +12,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from polnav.errors import PolnavError
 
-__all__ = ["covariance", "number", "seed", "vector"]
+__all__ = ["array", "covariance", "number", "seed", "vector"]
 
 
 def number(value: Any, name: str, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False) -> float:
     """``value`` as a finite float in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise PolnavError(f"{name} must be a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        raise PolnavError(f"{name} must be finite, got a number too large for a float") from None
     if not math.isfinite(v):
         raise PolnavError(f"{name} must be finite, got {value!r}")
     if v < lo or v > hi or (lo_open and v == lo):
@@ -34,12 +37,17 @@ def seed(value: Any, name: str = "seed") -> int:
     return int(value)
 
 
+def array(x: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``x`` as a float64 array (any shape); numbers only: not ragged, no objects, no overflow."""
+    try:
+        return np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise PolnavError(f"{name} must be an array of numbers, got {x!r}"[:200]) from None
+
+
 def vector(v: ArrayLike, n: int, name: str, *, unit: bool = False) -> NDArray[np.float64]:
     """``v`` as ``n`` finite floats; with ``unit``, non-zero and normalized."""
-    try:
-        a = np.atleast_1d(np.asarray(v, dtype=np.float64))
-    except (TypeError, ValueError):
-        raise PolnavError(f"{name} must be {n} numbers, got {v!r}") from None
+    a = np.atleast_1d(array(v, name))
     if a.shape != (n,) or not np.all(np.isfinite(a)):
         raise PolnavError(f"{name} must be {n} finite numbers, got {a.tolist()}")
     if unit:
@@ -52,10 +60,7 @@ def vector(v: ArrayLike, n: int, name: str, *, unit: bool = False) -> NDArray[np
 
 def covariance(c: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
     """``c`` as a finite, symmetric (symmetrized) positive semi-definite ``n x n`` matrix."""
-    try:
-        a = np.atleast_2d(np.asarray(c, dtype=np.float64))
-    except (TypeError, ValueError):
-        raise PolnavError(f"{name} must be a {n}x{n} matrix of numbers, got {c!r}") from None
+    a = np.atleast_2d(array(c, name))
     if a.shape != (n, n) or not np.all(np.isfinite(a)):
         raise PolnavError(f"{name} must be a finite {n}x{n} matrix, got shape {a.shape}")
     a = 0.5 * (a + a.T)

@@ -293,7 +293,22 @@ def _os_error(exc: OSError) -> str:
     return f"{exc.filename}: {what[0].lower() + what[1:]}" if exc.filename else what
 
 
+def _empty_option_value(argv: Sequence[str]) -> str | None:
+    """The usage error for ``--opt=--``, which argparse hands on as an empty list unchecked."""
+    for tok in argv:
+        if tok.startswith("--") and tok.endswith("=--"):
+            cmd = next((a for a in argv if a in COMMANDS), None)
+            prog = f"polnav {cmd}" if cmd else "polnav"
+            return f"{prog}: error: argument {tok[:-3]}: expected a value, got '--' (see '{prog} --help')"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    bad = _empty_option_value(argv)
+    if bad is not None:
+        print(bad, file=sys.stderr)
+        return EXIT_USAGE
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

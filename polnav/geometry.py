@@ -127,11 +127,15 @@ def rotate_about_axis(v: ArrayLike, axis: ArrayLike, angle_rad: ArrayLike) -> ND
 
 def check_rotation(R: ArrayLike, name: str = "rotation", tol: float = 1e-6) -> NDArray[np.float64]:
     """Return ``R`` as a float 3x3 array, or raise :class:`PolnavError` if it is not a proper rotation."""
-    R = np.asarray(R, dtype=np.float64)
+    try:
+        R = np.asarray(R, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise PolnavError(f"{name} must be a 3x3 matrix of numbers") from None
     if R.shape != (3, 3):
         raise PolnavError(f"{name} must be a 3x3 matrix, got shape {R.shape}")
     if not np.all(np.isfinite(R)):
         raise PolnavError(f"{name} has non-finite entries")
-    if np.abs(R @ R.T - np.eye(3)).max() > tol or np.linalg.det(R) < 0:
+    # entries of a rotation are within [-1, 1]: checked first, so the products below cannot overflow
+    if np.abs(R).max() > 1.0 + tol or np.abs(R @ R.T - np.eye(3)).max() > tol or np.linalg.det(R) < 0:
         raise PolnavError(f"{name} is not a proper rotation (orthonormal, det +1): {R.tolist()}")
     return R

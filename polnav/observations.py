@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.checks import covariance, vector
+from polnav.checks import array, covariance, number, vector
 from polnav.errors import PolnavError
 
 __all__ = [
@@ -44,12 +44,10 @@ class Observation:
     kind: ClassVar[str] = ""
 
     def __post_init__(self) -> None:
-        t = float(self.t)
-        if not math.isfinite(t):
-            raise PolnavError(f"observation time must be finite, got {self.t}")
-        ta = float(self.t_arrival)
-        ta = t if math.isnan(ta) else ta
-        if not math.isfinite(ta) or ta < t:
+        t = number(self.t, "observation time t")
+        ta = self.t_arrival
+        ta = t if isinstance(ta, float) and math.isnan(ta) else number(ta, "observation t_arrival")
+        if ta < t:
             raise PolnavError(f"observation arrives ({ta}) before it was taken ({t})")
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "t_arrival", ta)
@@ -116,9 +114,8 @@ class HeadingObservation(Observation):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        h, v = float(self.heading_rad), float(self.var_rad2)
-        if not (math.isfinite(h) and math.isfinite(v) and v > 0):
-            raise PolnavError(f"heading observation needs a finite heading and a variance > 0, got {h}, {v}")
+        h = number(self.heading_rad, "heading_rad")
+        v = number(self.var_rad2, "heading var_rad2", 0.0, lo_open=True)
         object.__setattr__(self, "heading_rad", h)
         object.__setattr__(self, "var_rad2", v)
 
@@ -225,8 +222,8 @@ def make_observation(kind: str, t: float, z: ArrayLike, cov: ArrayLike, ref: Arr
         raise PolnavError(f"unknown observation kind {kind!r}; known: {', '.join(OBSERVATION_TYPES)}")
     if kind in ("sun", "mag") and ref is None:
         raise PolnavError(f"a {kind} observation needs its NED reference (ref)")
-    zz = np.atleast_1d(np.asarray(z, dtype=np.float64))
-    cc = np.atleast_2d(np.asarray(cov, dtype=np.float64))
+    zz = np.atleast_1d(array(z, f"{kind} z"))
+    cc = np.atleast_2d(array(cov, f"{kind} cov"))
     if kind == "sun":
         return SunObservation(t=t, t_arrival=t_arrival, sun_body=zz, cov_body=cc, sun_ned=ref)
     if kind == "heading":

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from polnav.camera.camera import Camera
 from polnav.compass.exposure import CompassFix, Ephemeris, observe_exposure
+from polnav.checks import array, number
 from polnav.errors import PolnavError
 from polnav.filter import AttitudeFilter, FilterHistory
 from polnav.observations import Observation
@@ -80,8 +81,8 @@ def _samples(t: NDArray, gyro: NDArray, acc: NDArray | None, speed: NDArray | No
 
 
 def _check_imu_arrays(t, gyro_rad_s, acc_m_s2, airspeed_m_s):
-    t = np.asarray(t, dtype=np.float64)
-    gyro = np.asarray(gyro_rad_s, dtype=np.float64)
+    t = array(t, "t_imu")
+    gyro = array(gyro_rad_s, "gyro_rad_s")
     if t.ndim != 1 or t.size == 0:
         raise PolnavError(f"t_imu must be a non-empty 1-D array, got shape {t.shape}")
     n = t.size
@@ -93,15 +94,12 @@ def _check_imu_arrays(t, gyro_rad_s, acc_m_s2, airspeed_m_s):
         raise PolnavError("t_imu must be strictly increasing")
     acc = None
     if acc_m_s2 is not None:
-        acc = np.asarray(acc_m_s2, dtype=np.float64)
+        acc = array(acc_m_s2, "acc_m_s2")
         if acc.shape != (n, 3) or not np.all(np.isfinite(acc)):
             raise PolnavError(f"acc_m_s2 must be a finite ({n}, 3) array, got shape {acc.shape}")
     speed = None
     if airspeed_m_s is not None:
-        try:
-            speed = np.asarray(airspeed_m_s, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise PolnavError(f"airspeed_m_s must be a number or an ({n},) array of m/s") from None
+        speed = array(airspeed_m_s, "airspeed_m_s")
         if speed.ndim == 0:
             speed = np.full(n, float(speed))
         if speed.shape != (n,):
@@ -256,12 +254,17 @@ def run_filter(t_imu: ArrayLike, gyro_rad_s: ArrayLike, acc_m_s2: ArrayLike | No
     ``q_nb0`` the initial attitude (None: from the first gravity and sun observations),
     ``airspeed_m_s`` None, a scalar or (N,). A state row every ``record_every`` IMU samples."""
     t, gyro, acc, speed = _check_imu_arrays(t_imu, gyro_rad_s, acc_m_s2, airspeed_m_s)
-    obs = sorted(observations, key=lambda o: o.t_arrival)
+    try:
+        obs = list(observations)
+    except TypeError:
+        raise PolnavError(f"observations must be a sequence of observations, got {type(observations).__name__}") from None
     for o in obs:
         if not isinstance(o, Observation):
             raise PolnavError(f"observations must be Observation objects, got {type(o).__name__}")
-    if isinstance(record_every, bool) or not int(record_every) >= 1:
-        raise PolnavError(f"record_every must be >= 1, got {record_every}")
+    obs.sort(key=lambda o: o.t_arrival)
+    if isinstance(record_every, (bool, np.bool_)) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+        raise PolnavError(f"record_every must be a whole number >= 1, got {record_every!r}")
+    gravity_rate_hz = number(gravity_rate_hz, "gravity_rate_hz", 0.0, lo_open=True)
     f = AttitudeFilter(kind, history_every=int(record_every), **filter_kwargs)
     if q_nb0 is not None:
         f.initialize(q_nb0, t=float(t[0]))

@@ -127,7 +127,10 @@ def _scalar_seconds(item) -> float:
     if isinstance(item, (bool, np.bool_)):
         raise PolnavError(f"time must not be a boolean, got {item!r}")
     if isinstance(item, numbers.Real):
-        value = float(item)
+        try:
+            value = float(item)
+        except OverflowError:
+            raise PolnavError(f"time in POSIX seconds is too large for a float: {item!r:.40}") from None
         if not math.isfinite(value):
             raise PolnavError(f"time in POSIX seconds must be finite, got {value}")
         return value

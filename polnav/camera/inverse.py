@@ -143,10 +143,14 @@ class StokesImage:
 
 def _check_frames(camera: Camera, frames: list[NDArray]) -> list[NDArray]:
     want = 1 if camera.is_dofp else camera.layout.n_channels
+    if not isinstance(frames, (list, tuple)):
+        raise PolnavError(f"frames must be a list of {want} raw frame array(s), got {type(frames).__name__}")
     if len(frames) != want:
         raise PolnavError(f"this camera takes {want} frame(s) per exposure, got {len(frames)}")
     dtype = camera.sensor.dtype
     for f in frames:
+        if not isinstance(f, np.ndarray):
+            raise PolnavError(f"a raw frame is a numpy array, got {type(f).__name__}")
         if f.shape != (camera.height, camera.width):
             raise PolnavError(f"frame is {f.shape[1]}x{f.shape[0]}, the camera is {camera.width}x{camera.height}")
         if f.dtype != dtype:

@@ -33,7 +33,14 @@ from polnav.geometry import R_BODY_CAMERA_UP, check_rotation
 from polnav.optics.mirror_spec import MirrorSpec
 from polnav.optics.mirrors import mirror_from_spec
 
-__all__ = ["CameraSpec", "CatadioptricSpec", "FisheyeSpec", "LensSpec", "PinholeSpec"]
+__all__ = ["MAX_PIXELS", "CameraSpec", "CatadioptricSpec", "FisheyeSpec", "LensSpec", "PinholeSpec"]
+
+#: The largest camera polnav takes: the rays, axes and sample maps of a camera cost about
+#: ``BYTES_PER_PIXEL`` each pixel, so 50 Mpx is about 10 GB (today's polarization sensors are 5 to
+#: 12 Mpx).
+MAX_PIXELS = 50_000_000
+MAX_SIDE_PX = 32768
+BYTES_PER_PIXEL = 200
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,8 +63,12 @@ class CameraSpec:
     def __post_init__(self) -> None:
         if not self.model:
             raise PolnavError("CameraSpec is abstract: use FisheyeSpec, PinholeSpec or CatadioptricSpec")
-        width = _integer(self.width, "width", lo=1)
-        height = _integer(self.height, "height", lo=1)
+        width = _integer(self.width, "width", lo=1, hi=MAX_SIDE_PX)
+        height = _integer(self.height, "height", lo=1, hi=MAX_SIDE_PX)
+        if width * height > MAX_PIXELS:
+            raise PolnavError(f"a {width}x{height} camera has {width * height / 1e6:.0f} Mpx; polnav holds at most "
+                              f"{MAX_PIXELS / 1e6:.0f} Mpx (its ray maps take about "
+                              f"{width * height * BYTES_PER_PIXEL / 1e9:.0f} GB)")
         object.__setattr__(self, "width", width)
         object.__setattr__(self, "height", height)
         if not isinstance(self.polarizer, PolarizerSpec):

@@ -20,7 +20,7 @@ from polnav.compass.ambiguity import SunChoice, resolve_sun, up_in_camera
 from polnav.compass.heading import NIGHT_ELEVATION_DEG, HeadingFix, heading_from_sun
 from polnav.compass.horizon import HorizonFix, estimate_roll_pitch
 from polnav.compass.sun_vector import SunFix, estimate_sun_vector
-from polnav.checks import vector
+from polnav.checks import number, vector
 from polnav.errors import PolnavError
 from polnav.observations import HeadingObservation, Observation, RollPitchObservation, SunObservation
 from polnav.sun import solar_position
@@ -38,7 +38,8 @@ class Ephemeris:
     @classmethod
     def at(cls, time: object, lat_deg: float, lon_deg: float, alt_m: float = 0.0) -> Ephemeris:
         """The solar position (:func:`polnav.sun.solar_position`) at one time and place."""
-        pos = solar_position(time, lat_deg, lon_deg, alt_m=alt_m)
+        pos = solar_position(time, number(lat_deg, "lat_deg", -90.0, 90.0), number(lon_deg, "lon_deg", -180.0, 180.0),
+                             alt_m=number(alt_m, "alt_m", -1000.0, 100000.0))
         return cls(np.asarray(pos.sun_ned, float).reshape(3), float(np.deg2rad(pos.elevation_deg)))
 
     @property

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.checks import covariance, vector
+from polnav.checks import covariance, number, vector
 from polnav.errors import PolnavError
 from polnav.geometry import euler_zyx_to_matrix
 
@@ -42,10 +42,8 @@ class HeadingFix:
 
 
 def _tilt(roll_rad: float, pitch_rad: float) -> tuple[float, float]:
-    r, p = float(roll_rad), float(pitch_rad)
-    if not (np.isfinite(r) and np.isfinite(p)) or abs(r) > np.pi or abs(p) > 0.5 * np.pi:
-        raise PolnavError(f"roll must be finite in [-pi, pi] and pitch in [-pi/2, pi/2] (radians), got {r}, {p}")
-    return r, p
+    return (number(roll_rad, "roll_rad (in [-pi, pi])", -np.pi, np.pi),
+            number(pitch_rad, "pitch_rad (in [-pi/2, pi/2])", -0.5 * np.pi, 0.5 * np.pi))
 
 
 def heading_from_sun(sun_body: ArrayLike, sun_ned: ArrayLike, roll_rad: float, pitch_rad: float,

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from polnav.checks import array
 from polnav.errors import PolnavError
 from polnav.filter.backend import sensitivity_of
 from polnav.filter.checks import time_s, vec3
@@ -158,7 +159,7 @@ class AttitudeFilter(GravityFusion):
         self._reset_runtime()
         if q_nb is None:
             return
-        q = np.asarray(q_nb, dtype=np.float64)
+        q = array(q_nb, "q_nb")
         if q.shape != (4,) or not np.all(np.isfinite(q)) or not 0.5 < np.linalg.norm(q) < 2:
             raise PolnavError(f"q_nb must be a finite unit quaternion [w, x, y, z], got {q.tolist()}")
         b = np.zeros(3) if gyro_bias is None else vec3(gyro_bias, "gyro_bias")
@@ -240,7 +241,7 @@ class AttitudeFilter(GravityFusion):
         n = float(np.linalg.norm(mb))
         if n == 0:
             raise PolnavError("mag_body must not be the zero vector")
-        C = np.asarray(cov_body, dtype=np.float64) / (n * n)
+        C = array(cov_body, "mag cov_body") / (n * n)
         return self._fuse("mag", VectorModel(mb, vec3(mag_ned, "mag_ned"), C, name="mag"), t)
 
     def update_heading(self, heading_rad: float, sigma_rad: float, t: float | None = None) -> bool:

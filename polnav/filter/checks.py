@@ -19,7 +19,7 @@ def vec3(v, label: str, *, finite: bool = True) -> NDArray[np.float64]:
     if type(v) is not np.ndarray or v.dtype != np.float64:
         try:
             v = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise PolnavError(f"{label} must be a 3-vector of numbers, got {v!r}") from None
     if v.shape != (3,):
         raise PolnavError(f"{label} must be a 3-vector, got shape {v.shape}")
@@ -40,7 +40,7 @@ def time_s(t, name: str = "t") -> float:
         return t
     try:
         t = float(t)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise PolnavError(f"{name} must be a number of seconds, got {t!r}") from None
     if not math.isfinite(t):
         raise PolnavError(f"{name} must be finite, got {t}")

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import chi2
 
+from polnav.checks import number
 from polnav.errors import PolnavError
 from polnav.filter.imu_noise import DEFAULT_IMU, ImuNoise
 from polnav.geometry import STANDARD_GRAVITY_M_S2
@@ -32,9 +33,7 @@ _POSITIVE = ("init_attitude_sigma_deg", "init_bias_sigma_deg_s", "gravity_sigma_
 
 
 def _number(name: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise PolnavError(f"{name} must be a number, got {v!r}")
-    return float(v)
+    return number(v, name)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from polnav.checks import number
 from polnav.errors import PolnavError
 from polnav.filter.backend import corrected_rate_s
 from polnav.filter.checks import time_s, vec3
@@ -32,12 +33,7 @@ class GravityFusion:
         a = vec3(acc_m_s2, "acc_m_s2")
         V = None
         if airspeed_m_s is not None:
-            try:
-                V = float(airspeed_m_s)
-            except (TypeError, ValueError):
-                raise PolnavError(f"airspeed_m_s must be a number of m/s, got {airspeed_m_s!r}") from None
-            if not (math.isfinite(V) and V >= 0):
-                raise PolnavError(f"airspeed_m_s must be a finite number >= 0, got {airspeed_m_s!r}")
+            V = number(airspeed_m_s, "airspeed_m_s", 0.0)
         cfg = self.config
         if self.gravity_mode == "inertial" and self.initialized and self._t is not None:
             if sigma_rad is not None:
@@ -46,9 +42,7 @@ class GravityFusion:
                 self._health["gravity_skipped"] += 1
                 return False
             return self._at_time("gravity", t, lambda: self._acc_step(a, V))
-        base = cfg.gravity_sigma_rad if sigma_rad is None else float(sigma_rad)
-        if not (math.isfinite(base) and base > 0):
-            raise PolnavError(f"gravity sigma_rad must be a finite number > 0, got {sigma_rad!r}")
+        base = cfg.gravity_sigma_rad if sigma_rad is None else number(sigma_rad, "gravity sigma_rad", 0.0, lo_open=True)
         if V is not None:
             if self.initialized:
                 return self._at_time("gravity", t, lambda: self._gravity_block_step(a, V, base))

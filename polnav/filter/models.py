@@ -33,6 +33,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from polnav.checks import array, number, vector
 from polnav.errors import PolnavError
 from polnav.filter.checks import vec3
 from polnav.filter.quaternion import euler_zyx_s, rotate_inverse_s
@@ -74,7 +75,7 @@ def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
 def _cov(c, shape: tuple[int, int], name: str) -> NDArray[np.float64]:
     """A finite covariance of ``shape``; its symmetric part is used."""
     if type(c) is not np.ndarray or c.dtype != np.float64:
-        c = np.asarray(c, dtype=np.float64)
+        c = array(c, name)
     if c.shape != shape:
         c = np.atleast_2d(c)
         if c.shape != shape:
@@ -222,7 +223,7 @@ class EulerModel:
     def __init__(self, which: tuple[int, ...], values, cov, name: str = "euler") -> None:
         self.which = tuple(which)
         self.dim = len(self.which)
-        z = np.atleast_1d(np.asarray(values, dtype=np.float64))
+        z = np.atleast_1d(array(values, f"{name}: angles"))
         if z.shape != (self.dim,) or not np.all(np.isfinite(z)):
             raise PolnavError(f"{name}: expected {self.dim} finite angle(s) in radians, got {z.tolist()}")
         self.z = wrap_angle(z)
@@ -270,9 +271,7 @@ class EulerModel:
 
 def heading_model(heading_rad: float, sigma_rad: float) -> EulerModel:
     """Yaw (ZYX, from north toward east) with standard deviation ``sigma_rad``."""
-    s = float(sigma_rad)
-    if not (math.isfinite(s) and s > 0):
-        raise PolnavError(f"heading: sigma_rad must be a finite number > 0, got {sigma_rad!r}")
+    s = number(sigma_rad, "heading: sigma_rad", 0.0, lo_open=True)
     return EulerModel((2,), [heading_rad], [[s * s]], name="heading")
 
 
@@ -289,8 +288,6 @@ def gravity_model(acc_m_s2, sigma_rad: float) -> VectorModel:
     """The accelerometer's gravity direction: at rest it reads the specific force
     ``f_body = R_nb.T [0, 0, -g]``, so ``-f / |f|`` is the body's view of NED down.
     ``sigma_rad``: the direction's standard deviation (isotropic in the tangent plane)."""
-    a = np.asarray(acc_m_s2, dtype=np.float64)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise PolnavError(f"gravity: acc_m_s2 must be a finite 3-vector, got {a.tolist()}")
-    s2 = float(sigma_rad) ** 2
+    a = vector(acc_m_s2, 3, "gravity: acc_m_s2")
+    s2 = number(sigma_rad, "gravity: sigma_rad", 0.0, lo_open=True) ** 2
     return VectorModel(-a, DOWN_NED, np.eye(3) * s2, name="gravity")

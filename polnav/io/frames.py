@@ -29,6 +29,8 @@ def _check_suffix(path: Path) -> None:
 def stack_paths(path: str | Path, angles_deg: Iterable[float]) -> list[Path]:
     """One file name per polarizer angle: ``sky.png`` -> ``sky_0deg.png``, ``sky_45deg.png``..."""
     p = Path(path)
+    if not p.name or p.name in (".", ".."):
+        raise PolnavError(f"{str(path)!r}: a stack camera's frame needs a file name (the files are <stem>_<angle>deg)")
     return [p.with_name(f"{p.stem}_{float(a):g}deg{p.suffix}") for a in angles_deg]
 
 

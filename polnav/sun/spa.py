@@ -202,7 +202,7 @@ def _checked(name: str, value, lo: float, hi: float, units: str) -> NDArray[np.f
     """``value`` as a float64 array, or a PolnavError naming ``name`` if non-finite or outside [lo, hi]."""
     try:
         a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise PolnavError(f"{name} must be a number or an array of numbers ({units}), got {value!r}") from None
     finite = np.isfinite(a)
     if not finite.all():
