@@ -234,8 +234,6 @@ def test_written_cameras_read_back(tmp_path, model):
     assert read_camera(p).spec == SPECS[model]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: a camera of 2**20 x 2**20 pixels is accepted; pixel_rays then "
-                   "raises numpy's _ArrayMemoryError instead of a PolnavError at parse time")
 def test_huge_camera_is_refused():
     d = copy.deepcopy(BASES["catadioptric"])
     d["width"] = d["height"] = 2**20
@@ -245,11 +243,9 @@ def test_huge_camera_is_refused():
     except Exception as exc:  # the fix: a PolnavError naming width/height
         assert type(exc).__name__ == "PolnavError"
         return
-    Camera(spec).pixel_rays  # MemoryError today
+    Camera(spec).pixel_rays  # was: numpy's MemoryError (fixed in 722ad06: refused at parse)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: a width (or height) beyond a float's range (10**400) escapes as "
-                   "OverflowError from CameraSpec's principal-point check instead of a PolnavError")
 def test_size_beyond_float_is_refused():
     d = copy.deepcopy(BASES["fisheye"])
     d["width"] = 10**400

@@ -50,6 +50,9 @@ def known_exception(target: str, rc, argv: list[str], err: str = "") -> bool:
     if rc != 2 and any(a.endswith("=--") for a in argv):  # whatever it then does, it is that bug
         known_bug(target, "test_option_equals_double_dash_is_a_usage_error")
         return True
+    if isinstance(rc, OverflowError) and any(len(a) > 300 for a in argv):
+        known_bug(target, "test_huge_whole_number_option_is_a_usage_error")
+        return True
     if rc == 2 and "RuntimeWarning: overflow encountered" in err:
         known_bug(target, "test_overflowing_camera_rotation_is_one_error_line")
         return True
@@ -333,23 +336,25 @@ def test_fuzz_cli_bench_arguments(names, repeat):
     ok(T)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: an empty frame name for a stack camera escapes polnav estimate as "
-                   "ValueError \"PosixPath('.') has an empty name\" (polnav.io.frames.stack_paths) instead of a "
-                   "valid: false record")
 def test_estimate_empty_frame_name_on_stack_camera(files):
     rc, out, err = run(["estimate", "", "--camera", files["cam"], "--json"])
     assert rc == 1 and strict_json(out)["valid"] is False
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: '--lat=--' (any option written --OPT=--) skips the option's type "
-                   "check (argparse hands the command an empty list): polnav sun ends in a TypeError traceback")
 def test_option_equals_double_dash_is_a_usage_error():
     rc, out, err = run(["sun", "--time", GOOD_TIME, "--lat=--", "--lon", "4"])
     assert rc == 2 and err.startswith("polnav sun: error:") and len(err.splitlines()) == 1
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: a camera file whose R_body_camera holds 1e308 prints numpy's "
-                   "'RuntimeWarning: overflow encountered in matmul' (two lines) before the one error line")
 def test_overflowing_camera_rotation_is_one_error_line(files):
     rc, out, err = run(["estimate", files["sky"], "--camera", files["overflow"]])
     assert rc == 2 and len(err.splitlines()) == 1, err
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: a whole-number option of 400 digits (--repeat, --frames, --seed) "
+                   "passes int() and then math.isfinite() raises OverflowError in polnav.cli._number: a traceback")
+@pytest.mark.parametrize("argv", [["bench", "--repeat", "9" * 400], ["demo", "--frames", "9" * 400]],
+                         ids=["bench-repeat", "demo-frames"])
+def test_huge_whole_number_option_is_a_usage_error(argv):
+    rc, out, err = run(argv)
+    assert rc == 2 and len(err.splitlines()) == 1, (rc, err)

@@ -93,8 +93,6 @@ def _checks_known(exc: BaseException) -> str | None:
     return None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: polnav.checks.vector / covariance catch TypeError and ValueError "
-                   "from np.asarray but not OverflowError: [10**400, 0, 0] escapes (observations, compass tilt)")
 @pytest.mark.parametrize("call", ["vector", "covariance", "number", "roll-pitch-observation"])
 def test_checks_huge_int_is_an_error(call):
     from polnav import checks
@@ -150,8 +148,6 @@ def test_fuzz_make_observation(kind, z, cov, ref, t, t_arrival):
     ok(T)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: an observation's t or t_arrival (or a heading's value) that is "
-                   "not a number escapes float() as TypeError / ValueError / OverflowError instead of a PolnavError")
 @pytest.mark.parametrize("kw", [dict(t=None), dict(t=[0.0]), dict(t=0.0, t_arrival=None), dict(t=0.0, t_arrival="x"),
                                 dict(t=0.0, heading_rad=None), dict(t=0.0, var_rad2=10**400)],
                          ids=["t-none", "t-list", "arrival-none", "arrival-text", "heading-none", "var-huge-int"])
@@ -161,8 +157,6 @@ def test_observation_non_number_is_an_error(kw):
         HeadingObservation(**kw)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: make_observation converts z and cov with np.asarray unchecked: "
-                   "a ragged list, a dict or a huge int escapes as ValueError / TypeError / OverflowError")
 @pytest.mark.parametrize("z", [[[1, 2], [3]], {"a": 1}, [10**400, 0, 0]], ids=["ragged", "dict", "huge-int"])
 def test_make_observation_non_numbers_are_an_error(z):
     with pytest.raises(PolnavError):
@@ -177,11 +171,34 @@ def _config_known(exc: BaseException) -> str | None:
     where, _ = _last_frame(exc)
     if isinstance(exc, OverflowError) and where.endswith("config.py"):
         return "test_filter_config_huge_int_is_an_error"
+    if isinstance(exc, (TypeError, ValueError, ZeroDivisionError)) and "/polnav/filter/" in where:
+        return "test_filter_config_values_are_checked"
     return None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: a FilterConfig number given as a Python int beyond a float "
-                   "(10**400) escapes as OverflowError from float() in polnav.filter.config._number")
+CONFIG_BUGS = {"gate-probability-none": {"gate_probability": None},
+               "fuse-every-text": {"gravity_fuse_every_s": ""},
+               "fuse-every-tiny": {"gravity_fuse_every_s": 3e-187},
+               "tau-tiny": {"gravity_tau_s": 1e-300}}
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: FilterConfig lets through gate_probability=None (TypeError) and "
+                   "gravity_fuse_every_s='' (ValueError); gravity_fuse_every_s=3e-187 is accepted and the first "
+                   "gravity update divides by zero; gravity_tau_s=1e-300 is accepted and every gravity update "
+                   "then fails ('covariance is singular')")
+@pytest.mark.parametrize("name", sorted(CONFIG_BUGS))
+def test_filter_config_values_are_checked(name):
+    """Either the configuration is refused, or the filter it makes runs."""
+    try:
+        f = AttitudeFilter("ekf", **CONFIG_BUGS[name])
+    except PolnavError:
+        return
+    f.initialize([1.0, 0.0, 0.0, 0.0], 0.0)
+    for k in range(1, 6):
+        f.predict([0.01, -0.02, 0.03], 0.01 * k)
+        f.update_gravity([0.0, 0.0, -9.81], 0.01 * k)
+
+
 def test_filter_config_huge_int_is_an_error():
     with pytest.raises(PolnavError):
         AttitudeFilter("ekf", gyro_noise_rad_s_rthz=10**400)
@@ -198,11 +215,17 @@ def test_fuzz_filter_config(kind, overrides):
     if stop(f):
         return
     # a filter that was built runs: a start, a few gyro and gravity samples, a sun observation
-    use(T, f.initialize, [1.0, 0.0, 0.0, 0.0], 0.0)
-    for k in range(1, 6):
-        use(T, f.predict, [0.01, -0.02, 0.03], 0.01 * k)
-        use(T, f.update_gravity, [0.0, 0.0, -9.81], 0.01 * k)
-    use(T, f.update_sun, [0.5, 0.0, -math.sqrt(0.75)], [0.5, 0.0, -math.sqrt(0.75)], np.eye(3) * 1e-4, 0.05)
+    try:
+        f.initialize([1.0, 0.0, 0.0, 0.0], 0.0)
+        for k in range(1, 6):
+            f.predict([0.01, -0.02, 0.03], 0.01 * k)
+            f.update_gravity([0.0, 0.0, -9.81], 0.01 * k)
+        f.update_sun([0.5, 0.0, -math.sqrt(0.75)], [0.5, 0.0, -math.sqrt(0.75)], np.eye(3) * 1e-4, 0.05)
+    except Exception as exc:  # an accepted configuration that does not run
+        if isinstance(exc, PolnavError) or _config_known(exc):
+            known_bug(T, "test_filter_config_values_are_checked")
+            return
+        use(T, lambda: (_ for _ in ()).throw(exc))
     _finite_state(T, f)
     ok(T)
 
@@ -267,8 +290,6 @@ LIVE_BUGS = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: the filter's methods pass a dict, a ragged list or an int beyond a "
-                   "float to np.asarray / float() unchecked: TypeError, ValueError or OverflowError escape")
 @pytest.mark.parametrize("name", sorted(LIVE_BUGS))
 def test_filter_methods_non_numbers_are_errors(name):
     f = AttitudeFilter("ekf")
@@ -363,16 +384,11 @@ def test_fuzz_run_filter(n, data):
     ok(T)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: run_filter(observations=[1]) raises AttributeError "
-                   "('int' object has no attribute 't_arrival'): it sorts before checking the types")
 def test_run_filter_non_observation_is_an_error():
     with pytest.raises(PolnavError):
         run_filter(np.arange(5) * 0.01, np.zeros((5, 3)), None, [1])
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: run_filter's gravity_rate_hz=0 raises ZeroDivisionError, nan "
-                   "ValueError, record_every='a' ValueError / None TypeError, observations=None TypeError; "
-                   "gravity_rate_hz=-5 is accepted silently")
 @pytest.mark.parametrize("kw", [dict(gravity_rate_hz=0), dict(gravity_rate_hz=math.nan), dict(gravity_rate_hz=-5.0),
                                 dict(record_every="a"), dict(record_every=None), dict(observations=None)],
                          ids=["rate0", "rate-nan", "rate-negative", "record-a", "record-none", "obs-none"])
@@ -394,16 +410,12 @@ def _compass_known(exc: BaseException) -> str | None:
     return None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: observe_exposure (stokes_image's frame check) takes frames=None or "
-                   "5 to len() (TypeError) and [None, None, None] to .shape (AttributeError)")
 @pytest.mark.parametrize("frames", [None, 5, [None] * 3], ids=["none", "int", "nones"])
 def test_observe_exposure_bad_frames_are_errors(frames):
     with pytest.raises(PolnavError):
         observe_exposure(Camera(default_catadioptric_spec(128, 128)), frames)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: heading_from_sun's roll/pitch go through float() unchecked: None, "
-                   "'' or 10**400 escape as TypeError / ValueError / OverflowError")
 @pytest.mark.parametrize("roll", [None, "", 10**400], ids=["none", "empty-text", "huge-int"])
 def test_heading_from_sun_non_number_tilt_is_an_error(roll):
     with pytest.raises(PolnavError):
@@ -489,8 +501,6 @@ def _ephemeris_known(exc: BaseException) -> str | None:
     return None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: solar_position (via Ephemeris.at) with alt_m (or lat/lon) or the "
-                   "time a Python int beyond a float escapes as OverflowError (polnav/sun/spa.py, polnav/timeconv.py)")
 @pytest.mark.parametrize("args", [("2012-07-03T09:30:00Z", 0.0, 0.0, 10**400), (10**400, 0.0, 0.0, 0.0)],
                          ids=["alt", "time"])
 def test_solar_position_huge_int_is_an_error(args):
@@ -498,8 +508,6 @@ def test_solar_position_huge_int_is_an_error(args):
         Ephemeris.at(*args)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: Ephemeris.at with a list for lat (or lon) ends in numpy's "
-                   "'cannot reshape array of size 0 into shape (3,)' ValueError (the CLI's --lat=-- path)")
 def test_ephemeris_needs_scalar_place():
     with pytest.raises(PolnavError):
         Ephemeris.at("2012-07-03T09:30:00Z", [], 4.0)

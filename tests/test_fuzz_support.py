@@ -37,6 +37,9 @@ COUNTS: dict[str, Counter] = defaultdict(Counter)
 FAILURES: list[tuple[str, str, str]] = []
 #: known bug name -> times its input came up
 KNOWN: Counter = Counter()
+#: the known bugs still open: the strict-xfail tests of that name. A fuzz test's ``known`` filter
+#: for a bug not listed here (fixed) no longer excuses its input: it fails as a regression.
+OPEN_BUGS = {"test_huge_whole_number_option_is_a_usage_error", "test_filter_config_values_are_checked"}
 
 _HEALTH = [HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large,
            HealthCheck.function_scoped_fixture]
@@ -95,7 +98,7 @@ def attempt(target: str, fn: Callable[..., Any], *args: Any,
         return _Err(exc)
     except Exception as exc:
         name = known(exc) if known is not None else None
-        if name:
+        if name and name in OPEN_BUGS:
             known_bug(target, name)
             return _Known(name)
         _fail(target, "traceback", "".join(traceback.format_exception(exc))[-2000:])
@@ -151,7 +154,11 @@ def check(target: str, cond: Any, msg: str) -> None:
 
 
 def known_bug(target: str, name: str) -> None:
-    """The case hit a bug already reported (pinned by a strict xfail test named in ``name``)."""
+    """The case hit a bug already reported (pinned by a strict xfail test named in ``name``); a
+    bug that is fixed (not in :data:`OPEN_BUGS`) is a regression: the test fails."""
+    if name not in OPEN_BUGS:
+        _fail(target, "traceback", f"regression of the fixed bug {name}")
+        raise AssertionError(f"[{target}] regression of the fixed bug pinned by {name}")
     COUNTS[target]["known_bug"] += 1
     KNOWN[name] += 1
 
