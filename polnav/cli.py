@@ -43,7 +43,7 @@ def _number(lo: float, hi: float, *, lo_open: bool = False, integer: bool = Fals
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {'a whole number' if integer else 'a number'}, "
                                              f"got {text!r}") from None
-        if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo):
+        if (not integer and not math.isfinite(x)) or x < lo or x > hi or (lo_open and x == lo):
             raise argparse.ArgumentTypeError(f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {text}")
         return x
     return parse

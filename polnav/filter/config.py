@@ -32,10 +32,6 @@ _POSITIVE = ("init_attitude_sigma_deg", "init_bias_sigma_deg_s", "gravity_sigma_
              "gravity_acc_corr_s", "gravity_m_s2")
 
 
-def _number(name: str, v: Any) -> float:
-    return number(v, name)
-
-
 @dataclass(frozen=True)
 class FilterConfig:
     """What :class:`~polnav.filter.AttitudeFilter` is configured with (SI units unless the name
@@ -103,35 +99,31 @@ class FilterConfig:
         elif imu is not None and not isinstance(imu, ImuNoise):
             raise PolnavError(f"imu must be an ImuNoise or a preset name, got {imu!r}")
         for name in ("gyro_noise_rad_s_rthz", "gyro_bias_walk_rad_s_rts"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(_number(name, v)) and float(v) >= 0):
-                raise PolnavError(f"{name} must be a finite number >= 0, got {v!r}")
+            if getattr(self, name) is not None:
+                number(getattr(self, name), name, 0.0)
         for name in _POSITIVE:
-            v = getattr(self, name)
-            if not (math.isfinite(_number(name, v)) and float(v) > 0):
-                raise PolnavError(f"{name} must be a finite number > 0, got {v!r}")
-        va = self.gravity_airspeed_sigma_m_s
-        if not (math.isfinite(_number("gravity_airspeed_sigma_m_s", va)) and float(va) >= 0):
-            raise PolnavError(f"gravity_airspeed_sigma_m_s must be a finite number >= 0, got {va!r}")
-        if not 0 <= _number("max_delay_s", self.max_delay_s) < 10:
-            raise PolnavError(f"max_delay_s must be in [0, 10) s, got {self.max_delay_s}")
-        ots = self.obs_time_sigma_s
-        if isinstance(ots, bool) or not isinstance(ots, (int, float, np.integer, np.floating)) or not 0 <= ots < 1:
-            raise PolnavError(f"obs_time_sigma_s must be a number of seconds in [0, 1), got {ots!r}")
-        if self.gate_sigma is not None and not _number("gate_sigma", self.gate_sigma) > 0:
-            raise PolnavError(f"gate_sigma must be > 0, got {self.gate_sigma}")
-        if not 0 < self.gate_probability_effective < 1:
-            raise PolnavError(f"gate_probability must be in (0, 1), got {self.gate_probability}")
-        fe = self.gravity_fuse_every
-        if not (math.isfinite(fe) and fe > 0):
-            raise PolnavError(f"gravity_fuse_every_s must be a finite number > 0, got {self.gravity_fuse_every_s!r}")
+            number(getattr(self, name), name, 0.0, lo_open=True)
+        # averaging and fusion intervals below a millisecond are no average (and divide by ~0)
+        number(self.gravity_tau_s, "gravity_tau_s", 1e-3, 1e4)
+        if self.gravity_fuse_every_s is not None:
+            number(self.gravity_fuse_every_s, "gravity_fuse_every_s", 1e-3, 1e4)
+        number(self.gravity_airspeed_sigma_m_s, "gravity_airspeed_sigma_m_s", 0.0)
+        if number(self.max_delay_s, "max_delay_s", 0.0, 10.0) == 10.0:
+            raise PolnavError("max_delay_s must be in [0, 10) s, got 10")
+        if number(self.obs_time_sigma_s, "obs_time_sigma_s", 0.0, 1.0) == 1.0:
+            raise PolnavError("obs_time_sigma_s must be a number of seconds in [0, 1), got 1")
+        if self.gate_sigma is not None:
+            number(self.gate_sigma, "gate_sigma", 0.0, 1e3, lo_open=True)
+        else:
+            number(self.gate_probability, "gate_probability", 0.0, 1.0, lo_open=True)
+            if self.gate_probability >= 1:
+                raise PolnavError(f"gate_probability must be in (0, 1), got {self.gate_probability}")
         for name in ("realign_after", "history_every"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise PolnavError(f"{name} must be an integer >= 0, got {v!r}")
         for name in ("ukf_alpha", "ukf_beta", "ukf_kappa"):
-            if not math.isfinite(_number(name, getattr(self, name))):
-                raise PolnavError(f"{name} must be finite, got {getattr(self, name)!r}")
+            number(getattr(self, name), name)
 
     @classmethod
     def from_options(cls, config: FilterConfig | None = None, **overrides: Any) -> FilterConfig:
