@@ -53,6 +53,9 @@ def known_exception(target: str, rc, argv: list[str], err: str = "") -> bool:
     if isinstance(rc, OverflowError) and any(len(a) > 300 for a in argv):
         known_bug(target, "test_huge_whole_number_option_is_a_usage_error")
         return True
+    if rc == 2 and err.startswith("polnav: error: unrecognized arguments") and len(err.splitlines()) == 1:
+        known_bug(target, "test_unrecognized_argument_names_the_command")
+        return True
     if rc == 2 and "RuntimeWarning: overflow encountered" in err:
         known_bug(target, "test_overflowing_camera_rotation_is_one_error_line")
         return True
@@ -351,10 +354,16 @@ def test_overflowing_camera_rotation_is_one_error_line(files):
     assert rc == 2 and len(err.splitlines()) == 1, err
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: a whole-number option of 400 digits (--repeat, --frames, --seed) "
-                   "passes int() and then math.isfinite() raises OverflowError in polnav.cli._number: a traceback")
 @pytest.mark.parametrize("argv", [["bench", "--repeat", "9" * 400], ["demo", "--frames", "9" * 400]],
                          ids=["bench-repeat", "demo-frames"])
 def test_huge_whole_number_option_is_a_usage_error(argv):
+    """Was: int() then math.isfinite() raised OverflowError in polnav.cli._number (fixed in 39dca3a)."""
     rc, out, err = run(argv)
     assert rc == 2 and len(err.splitlines()) == 1, (rc, err)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: an unknown option of a subcommand ('polnav sun ... --bogus') is "
+                   "reported by the top parser as 'polnav: error: unrecognized arguments', without the command")
+def test_unrecognized_argument_names_the_command():
+    rc, out, err = run(["sun", "--time", GOOD_TIME, "--lat", "4", "--lon", "4", "--bogus"])
+    assert rc == 2 and err.startswith("polnav sun: error:") and len(err.splitlines()) == 1, err

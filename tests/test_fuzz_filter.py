@@ -171,32 +171,56 @@ def _config_known(exc: BaseException) -> str | None:
     where, _ = _last_frame(exc)
     if isinstance(exc, OverflowError) and where.endswith("config.py"):
         return "test_filter_config_huge_int_is_an_error"
-    if isinstance(exc, (TypeError, ValueError, ZeroDivisionError)) and "/polnav/filter/" in where:
-        return "test_filter_config_values_are_checked"
+    if isinstance(exc, ValueError) and "truth value of an array" in str(exc):
+        return "test_filter_kind_not_a_string_is_an_error"
+    if isinstance(exc, (TypeError, ValueError, ZeroDivisionError, OverflowError)) and "/polnav/filter/" in where:
+        return "test_filter_config_extremes_are_refused"
     return None
 
 
-CONFIG_BUGS = {"gate-probability-none": {"gate_probability": None},
-               "fuse-every-text": {"gravity_fuse_every_s": ""},
-               "fuse-every-tiny": {"gravity_fuse_every_s": 3e-187},
-               "tau-tiny": {"gravity_tau_s": 1e-300}}
+@pytest.mark.xfail(strict=True, reason="issue 18: AttitudeFilter(kind=np.zeros(2)) (also through run_filter) "
+                   "compares the array with 'ekf': ValueError 'truth value of an array ... is ambiguous'")
+def test_filter_kind_not_a_string_is_an_error():
+    with pytest.raises(PolnavError):
+        AttitudeFilter(np.zeros(2))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: FilterConfig lets through gate_probability=None (TypeError) and "
-                   "gravity_fuse_every_s='' (ValueError); gravity_fuse_every_s=3e-187 is accepted and the first "
-                   "gravity update divides by zero; gravity_tau_s=1e-300 is accepted and every gravity update "
-                   "then fails ('covariance is singular')")
-@pytest.mark.parametrize("name", sorted(CONFIG_BUGS))
-def test_filter_config_values_are_checked(name):
-    """Either the configuration is refused, or the filter it makes runs."""
+CONFIG_FIXED = {"gate-probability-none": ("ekf", {"gate_probability": None}),
+                "fuse-every-text": ("ekf", {"gravity_fuse_every_s": ""}),
+                "fuse-every-tiny": ("ekf", {"gravity_fuse_every_s": 3e-187}),
+                "tau-tiny": ("ekf", {"gravity_tau_s": 1e-300})}
+CONFIG_OPEN = {"ukf-alpha-zero": ("ukf", {"ukf_alpha": 0}),
+               "ukf-alpha-huge": ("ukf", {"ukf_alpha": 1.3407807929942597e154}),
+               "gyro-noise-huge": ("ekf", {"gyro_noise_rad_s_rthz": 1.3407807929942597e154})}
+
+
+def _config_refused_or_runs(kind: str, overrides: dict) -> None:
+    """Either the configuration is refused, or the filter it makes runs with a finite state."""
     try:
-        f = AttitudeFilter("ekf", **CONFIG_BUGS[name])
+        f = AttitudeFilter(kind, **overrides)
     except PolnavError:
         return
     f.initialize([1.0, 0.0, 0.0, 0.0], 0.0)
     for k in range(1, 6):
         f.predict([0.01, -0.02, 0.03], 0.01 * k)
         f.update_gravity([0.0, 0.0, -9.81], 0.01 * k)
+    f.update_sun([0.5, 0.0, -math.sqrt(0.75)], [0.5, 0.0, -math.sqrt(0.75)], np.eye(3) * 1e-4, 0.05)
+    assert np.all(np.isfinite(f.P)) and np.all(np.isfinite(f.q_nb))
+
+
+@pytest.mark.parametrize("name", sorted(CONFIG_FIXED))
+def test_filter_config_values_are_checked(name):
+    """Was (the long fuzz run): gate_probability=None TypeError, gravity_fuse_every_s='' ValueError,
+    gravity_fuse_every_s=3e-187 a division by zero, gravity_tau_s=1e-300 every gravity update
+    failing (fixed in 39dca3a)."""
+    _config_refused_or_runs(*CONFIG_FIXED[name])
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: ukf_alpha=0 divides by zero in the UKF's weights, ukf_alpha=1.3e154 "
+                   "overflows (OverflowError 34); gyro_noise_rad_s_rthz=1.3e154 is accepted and P becomes non-finite")
+@pytest.mark.parametrize("name", sorted(CONFIG_OPEN))
+def test_filter_config_extremes_are_refused(name):
+    _config_refused_or_runs(*CONFIG_OPEN[name])
 
 
 def test_filter_config_huge_int_is_an_error():
@@ -205,7 +229,7 @@ def test_filter_config_huge_int_is_an_error():
 
 
 @fuzz(150)
-@given(st.sampled_from(["ekf", "ukf", "EKF", "", None, 1]),
+@given(st.sampled_from(["ekf", "ukf", "EKF", "", None, 1, np.zeros(2)]),
        st.dictionaries(st.sampled_from(CONFIG_FIELDS + ["gate", "imu_noise", "", "config"]),
                        st.one_of(weird_scalar(), st.sampled_from(["icm-42688-p", "bmi088", "block", "inertial"]),
                                  st.floats(1e-6, 10)), max_size=3))
@@ -223,9 +247,12 @@ def test_fuzz_filter_config(kind, overrides):
         f.update_sun([0.5, 0.0, -math.sqrt(0.75)], [0.5, 0.0, -math.sqrt(0.75)], np.eye(3) * 1e-4, 0.05)
     except Exception as exc:  # an accepted configuration that does not run
         if isinstance(exc, PolnavError) or _config_known(exc):
-            known_bug(T, "test_filter_config_values_are_checked")
+            known_bug(T, "test_filter_config_extremes_are_refused")
             return
         use(T, lambda: (_ for _ in ()).throw(exc))
+    if not (np.all(np.isfinite(f.P)) and np.all(np.isfinite(f.q_nb))):
+        known_bug(T, "test_filter_config_extremes_are_refused")
+        return
     _finite_state(T, f)
     ok(T)
 
@@ -347,6 +374,8 @@ def test_fuzz_live_filter(kind, gravity_mode, start, steps):
 
 # -- run_filter's arrays -----------------------------------------------------------------------
 def _run_filter_known(exc: BaseException) -> str | None:
+    if isinstance(exc, ValueError) and "truth value of an array" in str(exc):
+        return "test_filter_kind_not_a_string_is_an_error"
     if isinstance(exc, AttributeError) and "t_arrival" in str(exc):
         return "test_run_filter_non_observation_is_an_error"
     if isinstance(exc, (ZeroDivisionError, ValueError, TypeError, OverflowError)) and not isinstance(exc, PolnavError):
