@@ -6,6 +6,7 @@ finite (unit quaternion, symmetric finite covariance) and every rejection is cou
 from __future__ import annotations
 
 import math
+import traceback
 
 import numpy as np
 import pytest
@@ -173,7 +174,9 @@ def _config_known(exc: BaseException) -> str | None:
         return "test_filter_config_huge_int_is_an_error"
     if isinstance(exc, ValueError) and "truth value of an array" in str(exc):
         return "test_filter_kind_not_a_string_is_an_error"
-    if isinstance(exc, (TypeError, ValueError, ZeroDivisionError, OverflowError)) and "/polnav/filter/" in where:
+    frames = [f.filename for f in traceback.extract_tb(exc.__traceback__)]
+    if isinstance(exc, (TypeError, ValueError, ZeroDivisionError, OverflowError)) \
+            and any("/polnav/filter/" in f for f in frames):  # in the filter, or in filterpy under it
         return "test_filter_config_extremes_are_refused"
     return None
 
@@ -191,6 +194,8 @@ CONFIG_FIXED = {"gate-probability-none": ("ekf", {"gate_probability": None}),
                 "tau-tiny": ("ekf", {"gravity_tau_s": 1e-300})}
 CONFIG_OPEN = {"ukf-alpha-zero": ("ukf", {"ukf_alpha": 0}),
                "ukf-alpha-huge": ("ukf", {"ukf_alpha": 1.3407807929942597e154}),
+               "ukf-alpha-tiny": ("ukf", {"ukf_alpha": 1e-200}),
+               "ukf-kappa-minus-n": ("ukf", {"ukf_kappa": -15.0}),
                "gyro-noise-huge": ("ekf", {"gyro_noise_rad_s_rthz": 1.3407807929942597e154})}
 
 
@@ -216,8 +221,9 @@ def test_filter_config_values_are_checked(name):
     _config_refused_or_runs(*CONFIG_FIXED[name])
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: ukf_alpha=0 divides by zero in the UKF's weights, ukf_alpha=1.3e154 "
-                   "overflows (OverflowError 34); gyro_noise_rad_s_rthz=1.3e154 is accepted and P becomes non-finite")
+@pytest.mark.xfail(strict=True, reason="issue 18: ukf_alpha=0 or 1e-200 and ukf_kappa=-15 (= -n) divide by zero in "
+                   "filterpy's sigma-point weights, ukf_alpha=1.3e154 overflows (OverflowError 34); "
+                   "gyro_noise_rad_s_rthz=1.3e154 is accepted and P becomes non-finite")
 @pytest.mark.parametrize("name", sorted(CONFIG_OPEN))
 def test_filter_config_extremes_are_refused(name):
     _config_refused_or_runs(*CONFIG_OPEN[name])
