@@ -66,6 +66,8 @@ class AttitudeFilter(GravityFusion):
     """
 
     def __init__(self, kind: str = "ekf", config: FilterConfig | None = None, **overrides) -> None:
+        if not isinstance(kind, str) or kind not in ("ekf", "ukf"):
+            raise PolnavError(f"kind must be 'ekf' or 'ukf', got {kind!r}")
         cfg = FilterConfig.from_options(config, **overrides)
         self.config = cfg
         imu = cfg.noise

@@ -98,9 +98,9 @@ class FilterConfig:
             object.__setattr__(self, "imu", ImuNoise.preset(imu))
         elif imu is not None and not isinstance(imu, ImuNoise):
             raise PolnavError(f"imu must be an ImuNoise or a preset name, got {imu!r}")
-        for name in ("gyro_noise_rad_s_rthz", "gyro_bias_walk_rad_s_rts"):
+        for name in ("gyro_noise_rad_s_rthz", "gyro_bias_walk_rad_s_rts"):  # 1 rad/s/sqrt(Hz): no gyro
             if getattr(self, name) is not None:
-                number(getattr(self, name), name, 0.0)
+                number(getattr(self, name), name, 0.0, 1.0)
         for name in _POSITIVE:
             number(getattr(self, name), name, 0.0, lo_open=True)
         # averaging and fusion intervals below a millisecond are no average (and divide by ~0)
@@ -122,8 +122,10 @@ class FilterConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise PolnavError(f"{name} must be an integer >= 0, got {v!r}")
-        for name in ("ukf_alpha", "ukf_beta", "ukf_kappa"):
-            number(getattr(self, name), name)
+        # Merwe's points: 0 < alpha <= 1, beta >= 0, and n + kappa > 0 for every state size n >= 6
+        number(self.ukf_alpha, "ukf_alpha", 1e-4, 1.0)
+        number(self.ukf_beta, "ukf_beta", 0.0, 1e3)
+        number(self.ukf_kappa, "ukf_kappa", -5.0, 1e3)
 
     @classmethod
     def from_options(cls, config: FilterConfig | None = None, **overrides: Any) -> FilterConfig:
