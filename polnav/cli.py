@@ -17,6 +17,8 @@ from collections.abc import Sequence
 from polnav import __version__
 from polnav.errors import PolnavError
 
+__all__ = ["build_parser", "main"]
+
 EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 EPILOG = ("exit codes: 0 every frame gave a result; 1 some did not (each record says why); "

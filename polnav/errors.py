@@ -1,5 +1,7 @@
 """The one exception type polnav raises for bad user input."""
 
+__all__ = ["PolnavError"]
+
 
 class PolnavError(ValueError):
     """Bad input that a user can fix (a bad argument, file, frame or time).

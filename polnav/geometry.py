@@ -13,6 +13,8 @@ from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
 
+__all__ = ["R_BODY_CAMERA_UP", "STANDARD_GRAVITY_M_S2", "check_rotation", "direction_ned", "euler_zyx_from_quat", "euler_zyx_to_matrix", "matrix_to_euler_zyx", "quat_from_euler_zyx", "rotate_about_axis", "tangent_basis", "unit", "wrap_angle", "wrap_angle_deg", "wrap_axial", "zenith_azimuth_ned"]
+
 #: Default camera mounting: looking straight up, image +x along body forward.
 R_BODY_CAMERA_UP = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 

@@ -11,6 +11,8 @@ from numpy.typing import NDArray
 from polnav.camera.inverse import StokesImage
 from polnav.errors import PolnavError
 
+__all__ = ["aop_dop_image", "write_aop_dop_preview"]
+
 
 def aop_dop_image(img: StokesImage, dop_full_scale: float = 0.8) -> NDArray[np.uint8]:
     """BGR picture of a Stokes image: hue = AoP (0..180 deg around the colour wheel, image

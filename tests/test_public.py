@@ -10,7 +10,7 @@ import pytest
 
 import polnav
 
-PACKAGES = ["polnav", "polnav.camera", "polnav.compass", "polnav.filter", "polnav.sky", "polnav.sim", "polnav.io",
+PACKAGES = ["polnav", "polnav.geometry", "polnav.checks", "polnav.errors", "polnav.viz", "polnav.cli", "polnav.camera", "polnav.compass", "polnav.filter", "polnav.sky", "polnav.sim", "polnav.io",
             "polnav.optics", "polnav.sun", "polnav.observations", "polnav.pipeline", "polnav.io.logs"]
 
 
