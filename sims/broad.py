@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 if __package__ in (None, ""):  # run as ``python sims/broad.py``: the repository root on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))

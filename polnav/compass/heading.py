@@ -15,10 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from polnav.checks import covariance, number, vector
-from polnav.errors import PolnavError
 from polnav.geometry import euler_zyx_to_matrix
 
 __all__ = ["MIN_HORIZONTAL", "NIGHT_ELEVATION_DEG", "HeadingFix", "heading_from_sun"]

@@ -3,7 +3,6 @@ and roll/pitch/yaw from the pattern by bounded minimization. See :mod:`sims.thes
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np

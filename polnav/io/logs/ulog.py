@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-from polnav.errors import PolnavError
 from polnav.io.logs._build import finish, make_attitude, make_gps, make_imu, make_mag
 from polnav.io.logs._clean import parse_guard
 from polnav.io.logs.gps_time import fit_time_mapping
