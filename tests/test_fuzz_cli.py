@@ -362,8 +362,7 @@ def test_huge_whole_number_option_is_a_usage_error(argv):
     assert rc == 2 and len(err.splitlines()) == 1, (rc, err)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: an unknown option of a subcommand ('polnav sun ... --bogus') is "
-                   "reported by the top parser as 'polnav: error: unrecognized arguments', without the command")
 def test_unrecognized_argument_names_the_command():
+    """Was: the top parser's 'polnav: error: unrecognized arguments' (fixed in 2b63113)."""
     rc, out, err = run(["sun", "--time", GOOD_TIME, "--lat", "4", "--lon", "4", "--bogus"])
     assert rc == 2 and err.startswith("polnav sun: error:") and len(err.splitlines()) == 1, err

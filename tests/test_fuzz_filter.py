@@ -181,9 +181,8 @@ def _config_known(exc: BaseException) -> str | None:
     return None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: AttitudeFilter(kind=np.zeros(2)) (also through run_filter) "
-                   "compares the array with 'ekf': ValueError 'truth value of an array ... is ambiguous'")
 def test_filter_kind_not_a_string_is_an_error():
+    """Was: ValueError 'truth value of an array is ambiguous' (fixed in 2b63113)."""
     with pytest.raises(PolnavError):
         AttitudeFilter(np.zeros(2))
 
@@ -221,11 +220,10 @@ def test_filter_config_values_are_checked(name):
     _config_refused_or_runs(*CONFIG_FIXED[name])
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: ukf_alpha=0 or 1e-200 and ukf_kappa=-15 (= -n) divide by zero in "
-                   "filterpy's sigma-point weights, ukf_alpha=1.3e154 overflows (OverflowError 34); "
-                   "gyro_noise_rad_s_rthz=1.3e154 is accepted and P becomes non-finite")
 @pytest.mark.parametrize("name", sorted(CONFIG_OPEN))
 def test_filter_config_extremes_are_refused(name):
+    """Was: divisions by zero in filterpy's sigma-point weights, an overflow, a non-finite P
+    (fixed in 2b63113)."""
     _config_refused_or_runs(*CONFIG_OPEN[name])
 
 
@@ -289,6 +287,14 @@ def _step() -> st.SearchStrategy:
     )
 
 
+def _absurd(w) -> bool:
+    """A gyro rate beyond any gyro (1e9 rad/s)."""
+    try:
+        return bool(np.max(np.abs(np.asarray(w, dtype=np.float64))) > 1e9)
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
 def _typed_observation(kind: str, t: float):
     s = np.array([0.3, 0.4, -np.sqrt(0.75)])
     return {"sun": lambda: SunObservation(t=t, sun_body=s, cov_body=np.eye(3) * 1e-5, sun_ned=s),
@@ -302,9 +308,34 @@ def _typed_observation(kind: str, t: float):
 REJECTED = ("too_old", "from_future", "gravity_skipped")
 
 
+def _absurd_rate_known(exc: BaseException) -> str | None:
+    """Known: a finite gyro rate of 1e150 rad/s and more overflows in the propagation."""
+    if (isinstance(exc, ValueError) and "math domain error" in str(exc)) or \
+            (isinstance(exc, OverflowError) and "Numerical result out of range" in str(exc)):
+        return "test_filter_absurd_gyro_rate_is_refused"
+    return None
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: predict() takes any finite gyro rate: 1e200 rad/s raises ValueError "
+                   "'math domain error' (polnav/filter/quaternion.py), 8.58e155 rad/s leaves the UKF's q_nb NaN and P "
+                   "non-finite, without an error; run_filter with 1.3e154 rad/s gyro rows raises OverflowError 34")
+@pytest.mark.parametrize("kind,rate", [("ekf", 1e200), ("ukf", 1e200), ("ukf", 8.58e155)],
+                         ids=["ekf-1e200", "ukf-1e200", "ukf-8.6e155"])
+def test_filter_absurd_gyro_rate_is_refused(kind, rate):
+    f = AttitudeFilter(kind)
+    f.initialize([1.0, 0.0, 0.0, 0.0], 0.0)
+    try:
+        f.predict([0.0, 0.0, rate], 0.015625)
+    except PolnavError:
+        return
+    assert np.all(np.isfinite(f.q_nb)) and np.all(np.isfinite(f.P))
+
+
 def _live_known(exc: BaseException) -> str | None:
     """Known: a non-number (dict, ragged list, int beyond a float) reaches np.asarray / float()
     unchecked in the filter's methods or models."""
+    if _absurd_rate_known(exc):
+        return _absurd_rate_known(exc)
     if _checks_known(exc):
         return _checks_known(exc)
     where, _ = _last_frame(exc)
@@ -374,12 +405,17 @@ def test_fuzz_live_filter(kind, gravity_mode, start, steps):
             continue
         if op == "predict" and isinstance(tn, float) and math.isfinite(tn):
             t = max(t, tn)
+        if op == "predict" and f.initialized and not np.all(np.isfinite(f.q_nb)) and _absurd(args[0]):
+            known_bug(T, "test_filter_absurd_gyro_rate_is_refused")
+            return  # the state is lost: the rest of the sequence would say nothing new
         _finite_state(T, f)
         ok(T)
 
 
 # -- run_filter's arrays -----------------------------------------------------------------------
 def _run_filter_known(exc: BaseException) -> str | None:
+    if _absurd_rate_known(exc):
+        return _absurd_rate_known(exc)
     if isinstance(exc, ValueError) and "truth value of an array" in str(exc):
         return "test_filter_kind_not_a_string_is_an_error"
     if isinstance(exc, AttributeError) and "t_arrival" in str(exc):
