@@ -25,6 +25,7 @@ from polnav.compass.exposure import CompassFix, Ephemeris, observe_exposure
 from polnav.checks import array, number
 from polnav.errors import PolnavError
 from polnav.filter import AttitudeFilter, FilterHistory
+from polnav.filter.attitude import MAX_RATE_RAD_S
 from polnav.observations import Observation
 
 __all__ = [
@@ -90,6 +91,8 @@ def _check_imu_arrays(t, gyro_rad_s, acc_m_s2, airspeed_m_s):
         raise PolnavError(f"gyro_rad_s must have shape ({n}, 3), got {gyro.shape}")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(gyro))):
         raise PolnavError("t_imu and gyro_rad_s must be finite")
+    if np.abs(gyro).max() >= MAX_RATE_RAD_S:
+        raise PolnavError(f"gyro_rad_s reaches {np.abs(gyro).max():.3g} rad/s, beyond {MAX_RATE_RAD_S:g}: not body rates")
     if n > 1 and not np.all(np.diff(t) > 0):
         raise PolnavError("t_imu must be strictly increasing")
     acc = None

@@ -55,6 +55,9 @@ _CAMERA_KINDS = frozenset(("sun", "heading", "roll_pitch"))
 #: latest rate up to its time; further ahead it is rejected (``from_future``)
 MAX_AHEAD_S = 0.1
 
+#: A gyro sample beyond this (rad/s, per axis; MEMS gyros saturate near 35) is refused.
+MAX_RATE_RAD_S = 1000.0
+
 
 class AttitudeFilter(GravityFusion):
     """Attitude (``q_nb``), gyro bias and sensitivity from gyro samples and observations.
@@ -193,6 +196,9 @@ class AttitudeFilter(GravityFusion):
         ``t``, held over ``(t_previous, t]``. Before the start the sample is kept and counted; a
         time that does not increase is ignored and counted."""
         w = vec3(gyro_rad_s, "gyro_rad_s")
+        if not (-MAX_RATE_RAD_S < w[0] < MAX_RATE_RAD_S and -MAX_RATE_RAD_S < w[1] < MAX_RATE_RAD_S
+                and -MAX_RATE_RAD_S < w[2] < MAX_RATE_RAD_S):
+            raise PolnavError(f"gyro_rad_s {w.tolist()} is beyond {MAX_RATE_RAD_S:g} rad/s: not a body rate")
         t = time_s(t)
         h = self._health
         if not self.initialized:
