@@ -26,7 +26,7 @@ from polnav.observations import (
 )
 from polnav.pipeline import run_filter
 from test_fuzz_support import (  # noqa: F401
-    attempt, check, fuzz, fuzz_counts, is_error, known_bug, ok, stop, use, weird_scalar, weird_value,
+    attempt, check, fuzz, fuzz_counts, is_error, ok, stop, use, weird_scalar, weird_value,
 )
 
 FLOATS = st.floats(width=64)  # NaN and inf included
@@ -249,14 +249,8 @@ def test_fuzz_filter_config(kind, overrides):
             f.predict([0.01, -0.02, 0.03], 0.01 * k)
             f.update_gravity([0.0, 0.0, -9.81], 0.01 * k)
         f.update_sun([0.5, 0.0, -math.sqrt(0.75)], [0.5, 0.0, -math.sqrt(0.75)], np.eye(3) * 1e-4, 0.05)
-    except Exception as exc:  # an accepted configuration that does not run
-        if isinstance(exc, PolnavError) or _config_known(exc):
-            known_bug(T, "test_filter_config_extremes_are_refused")
-            return
+    except Exception as exc:  # an accepted configuration that does not run: wrong, or a traceback
         use(T, lambda: (_ for _ in ()).throw(exc))
-    if not (np.all(np.isfinite(f.P)) and np.all(np.isfinite(f.q_nb))):
-        known_bug(T, "test_filter_config_extremes_are_refused")
-        return
     _finite_state(T, f)
     ok(T)
 
@@ -287,14 +281,6 @@ def _step() -> st.SearchStrategy:
     )
 
 
-def _absurd(w) -> bool:
-    """A gyro rate beyond any gyro (1e9 rad/s)."""
-    try:
-        return bool(np.max(np.abs(np.asarray(w, dtype=np.float64))) > 1e9)
-    except (TypeError, ValueError, OverflowError):
-        return False
-
-
 def _typed_observation(kind: str, t: float):
     s = np.array([0.3, 0.4, -np.sqrt(0.75)])
     return {"sun": lambda: SunObservation(t=t, sun_body=s, cov_body=np.eye(3) * 1e-5, sun_ned=s),
@@ -316,9 +302,6 @@ def _absurd_rate_known(exc: BaseException) -> str | None:
     return None
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: predict() takes any finite gyro rate: 1e200 rad/s raises ValueError "
-                   "'math domain error' (polnav/filter/quaternion.py), 8.58e155 rad/s leaves the UKF's q_nb NaN and P "
-                   "non-finite, without an error; run_filter with 1.3e154 rad/s gyro rows raises OverflowError 34")
 @pytest.mark.parametrize("kind,rate", [("ekf", 1e200), ("ukf", 1e200), ("ukf", 8.58e155)],
                          ids=["ekf-1e200", "ukf-1e200", "ukf-8.6e155"])
 def test_filter_absurd_gyro_rate_is_refused(kind, rate):
@@ -405,9 +388,6 @@ def test_fuzz_live_filter(kind, gravity_mode, start, steps):
             continue
         if op == "predict" and isinstance(tn, float) and math.isfinite(tn):
             t = max(t, tn)
-        if op == "predict" and f.initialized and not np.all(np.isfinite(f.q_nb)) and _absurd(args[0]):
-            known_bug(T, "test_filter_absurd_gyro_rate_is_refused")
-            return  # the state is lost: the rest of the sequence would say nothing new
         _finite_state(T, f)
         ok(T)
 

@@ -39,7 +39,7 @@ FAILURES: list[tuple[str, str, str]] = []
 KNOWN: Counter = Counter()
 #: the known bugs still open: the strict-xfail tests of that name. A fuzz test's ``known`` filter
 #: for a bug not listed here (fixed) no longer excuses its input: it fails as a regression.
-OPEN_BUGS = {"test_filter_absurd_gyro_rate_is_refused"}
+OPEN_BUGS: set[str] = set()
 
 _HEALTH = [HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.data_too_large,
            HealthCheck.function_scoped_fixture]
