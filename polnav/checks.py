@@ -51,10 +51,11 @@ def vector(v: ArrayLike, n: int, name: str, *, unit: bool = False) -> NDArray[np
     if a.shape != (n,) or not np.all(np.isfinite(a)):
         raise PolnavError(f"{name} must be {n} finite numbers, got {a.tolist()}")
     if unit:
-        norm = float(np.linalg.norm(a))
-        if norm == 0.0:
+        scale = float(np.abs(a).max()) if a.size else 0.0
+        if scale == 0.0:
             raise PolnavError(f"{name} must be a non-zero vector")
-        a = a / norm
+        a = a / scale  # first into [-1, 1]: the norm of a vector of 1e308s would overflow
+        a = a / float(np.linalg.norm(a))
     return a
 
 
