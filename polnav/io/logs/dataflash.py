@@ -1,21 +1,6 @@
-"""ArduPilot DataFlash (``.bin``) logs to a :class:`~polnav.io.logs.model.FlightLog`; the decoder
-is :mod:`polnav.io.logs.dataflash_decode`.
-
-The format (ArduPilot's ``AP_Logger``, "Onboard Message Log Messages" in the ArduPilot docs):
-each message is ``0xA3 0x95``, a type byte and a packed little-endian body laid out by the FMT
-message of that type (type, length including the 3-byte header, 4-char name, format
-characters, comma-separated column names). Format characters: ``b B h H i I q Q`` integers,
-``f d g`` float32 / float64 / float16, ``n N Z`` char[4] / char[16] / char[64], ``a``
-int16[32], ``c C`` int16 / uint16 * 0.01, ``e E`` int32 / uint32 * 0.01, ``L`` int32 latitude
-or longitude * 1e-7, ``M`` uint8 flight mode. Newer logs add FMTU (each column's unit and
-multiplier ids), UNIT and MULT; a column whose format character carries no multiplier takes
-the FMTU one (so ``MAG.MagX`` ``h`` with multiplier ``C`` = 1e-3 and unit ``G`` is milligauss).
-
-The walk follows the messages one by one (their lengths come from the FMT messages), checks
-that each is followed by another header, and on anything else skips to the next ``0xA3 0x95``,
-counting the skipped bytes. Columns are then decoded per message type as numpy structured
-arrays, without per-message Python work.
-"""
+"""ArduPilot DataFlash (``.bin``) logs to a :class:`~polnav.io.logs.model.FlightLog`: which
+messages give the IMUs, GPS, attitude, magnetometer, identity and events, in what units. The
+format and its decoder are :mod:`polnav.io.logs.dataflash_decode`."""
 
 from __future__ import annotations
 
