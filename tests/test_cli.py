@@ -208,3 +208,14 @@ def test_every_command_documents_its_exit_codes(capsys):
         assert code == 0 and "exit codes: 0" in out.replace("\n", " ")
     code, _, err = run(["bench", "--repeat", "0"], capsys)
     assert code == 2 and "--repeat" in err
+
+
+def test_the_issues_bad_arguments_are_refused_by_name_before_anything_is_written(small_camera, tmp_path, capsys):
+    frame = str(tmp_path / "none.png")
+    for extra, word in ((["--roll", "1e6", "--pitch", "0"], "--roll"), (["--roll", "nan", "--pitch", "0"], "--roll"),
+                        (["--roll", "0", "--pitch", "95"], "--pitch"), (["--prior-sun-camera", "0,0,0"], "zero vector")):
+        code, _, err = run(["estimate", frame, "--camera", str(small_camera), *extra], capsys)
+        assert code == 2 and word in err and err.count("\n") == 1
+    out = tmp_path / "demo-out"
+    code, _, err = run(["demo", "--frames", "100000", "--out", str(out)], capsys)
+    assert code == 2 and "--frames" in err and "duration_s" not in err and not out.exists()
