@@ -14,10 +14,11 @@ from hypothesis import strategies as st
 
 from polnav.camera.camera import Camera
 from polnav.camera.presets import default_catadioptric_spec, default_fisheye_spec, default_pinhole_spec
+from polnav.camera.spec import MAX_PIXELS
 from polnav.errors import PolnavError
 from polnav.io import camera_to_dict, parse_camera, read_camera, read_camera_spec, write_camera
 from test_fuzz_support import (  # noqa: F401  (fuzz_counts: the autouse fixture that writes the counts)
-    attempt, check, fuzz, fuzz_counts, is_error, known_bug, ok, stop, use, weird_value,
+    attempt, check, fuzz, fuzz_counts, is_error, ok, stop, use, weird_value,
 )
 
 T = "camera"
@@ -30,7 +31,6 @@ FOREIGN_KEYS = ["model", "width", "height", "K", "D", "fov_deg", "mirror", "inde
                 "pattern_deg", "angles_deg", "shape", "R_m", "rim_m", "tmax_deg", "h_m", "e", "full_well_e",
                 "read_noise_e", "extinction_ratio", "Model", "k", "", " "]
 #: a frame of more pixels than this is beyond any sensor (and a pixel-ray table beyond memory)
-HUGE_PIXELS = 10**8
 #: compute the full pixel-ray table of accepted cameras up to this many pixels (cost)
 RAYS_PIXELS = 128 * 128 * 2
 
@@ -92,9 +92,7 @@ def check_camera_works(spec) -> None:
     view) and back, and (when small) its whole pixel-ray table."""
     w, h = spec.width, spec.height
     check(T, isinstance(w, int) and isinstance(h, int) and w >= 1 and h >= 1, f"size {w!r}x{h!r}")
-    if w * h > HUGE_PIXELS:
-        known_bug(T, "test_huge_camera_is_refused")
-        return
+    check(T, w * h <= MAX_PIXELS, f"a {w}x{h} camera was accepted, beyond polnav's {MAX_PIXELS} pixels")
     lens = use(T, spec.lens)
     cam = use(T, Camera, spec)
     uv = np.array([[(w - 1) / 2, (h - 1) / 2], [0.0, 0.0], [w - 1.0, h - 1.0], [w / 3, h / 4]])

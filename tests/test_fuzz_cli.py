@@ -22,7 +22,7 @@ from polnav import cli
 from polnav.camera.presets import default_catadioptric_spec
 from polnav.io import write_camera
 from test_fuzz_support import (  # noqa: F401
-    _fail, cases, check, cli_error, known_bug, fuzz, fuzz_counts, number_text, ok, strict_json, strict_json_stream, wrong,
+    _fail, cases, check, cli_error, fuzz, fuzz_counts, number_text, ok, strict_json, strict_json_stream, wrong,
 )
 
 GOOD_TIME = "2012-07-03T09:30:00Z"
@@ -43,26 +43,6 @@ def run(argv: list[str]) -> tuple[int, str, str]:
             rc = exc
     shown = "".join(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line) for w in caught)
     return rc, out.getvalue(), shown + err.getvalue()
-
-
-def known_exception(target: str, rc, argv: list[str], err: str = "") -> bool:
-    """An exception out of main() that is a known bug (counted; see its xfail test)."""
-    if rc != 2 and any(a.endswith("=--") for a in argv):  # whatever it then does, it is that bug
-        known_bug(target, "test_option_equals_double_dash_is_a_usage_error")
-        return True
-    if isinstance(rc, OverflowError) and any(len(a) > 300 for a in argv):
-        known_bug(target, "test_huge_whole_number_option_is_a_usage_error")
-        return True
-    if rc == 2 and err.startswith("polnav: error: unrecognized arguments") and len(err.splitlines()) == 1:
-        known_bug(target, "test_unrecognized_argument_names_the_command")
-        return True
-    if rc == 2 and "RuntimeWarning: overflow encountered" in err:
-        known_bug(target, "test_overflowing_camera_rotation_is_one_error_line")
-        return True
-    if isinstance(rc, ValueError) and "has an empty name" in str(rc):
-        known_bug(target, "test_estimate_empty_frame_name_on_stack_camera")
-        return True
-    return False
 
 
 def check_exit(target: str, cmd: str, argv: list[str], rc, err: str) -> None:
@@ -123,8 +103,6 @@ def test_fuzz_cli_sun(data):
     argv = ["sun", *options(data.draw, SUN_OPTIONS)] + (["--json"] if data.draw(st.booleans(), "json") else [])
     cases(T)
     rc, out, err = run(argv)
-    if known_exception(T, rc, argv, err):
-        return
     check_exit(T, "sun", argv, rc, err)
     if rc == 2:
         cli_error(T)
@@ -194,8 +172,6 @@ def test_fuzz_cli_render(files, data):
     argv = ["render", *options(data.draw, spec, )]
     cases(T)
     rc, stdout, err = run(argv)
-    if known_exception(T, rc, argv, err):
-        return
     check_exit(T, "render", argv, rc, err)
     if rc == 2:
         cli_error(T)
@@ -230,8 +206,6 @@ def test_fuzz_cli_estimate(files, data):
     argv = ["estimate", *frames, *options(data.draw, spec), "--json"]
     cases(T)
     rc, out, err = run(argv)
-    if known_exception(T, rc, argv, err):
-        return
     check_exit(T, "estimate", argv, rc, err)
     if rc == 2:
         cli_error(T)
@@ -262,8 +236,6 @@ def test_fuzz_cli_estimate_text_output(files, data):
         "--lat": (None, number_text()), "--lon": (None, number_text())})]
     cases(T)
     rc, out, err = run(argv)
-    if known_exception(T, rc, argv, err):
-        return
     check_exit(T, "estimate", argv, rc, err)
     if rc == 2:
         cli_error(T)
@@ -293,8 +265,6 @@ def test_fuzz_cli_demo_arguments(tmp_path_factory, data):
     cases(T)
     with mock.patch("polnav.demo.run_demo", lambda *a, **k: calls.append((a, k))):
         rc, out, err = run(argv)
-    if known_exception(T, rc, argv, err):
-        return
     check_exit(T, "demo", argv, rc, err)
     if rc == 2:
         check(T, not calls, "demo ran after a usage error")
@@ -324,8 +294,6 @@ def test_fuzz_cli_bench_arguments(names, repeat):
     cases(T)
     with mock.patch("polnav.bench.run_benchmarks", lambda *a, **k: calls.append((a, k))):
         rc, out, err = run(argv)
-    if known_exception(T, rc, argv, err):
-        return
     check_exit(T, "bench", argv, rc, err)
     if rc == 2:
         check(T, not calls, "bench ran after a usage error")
