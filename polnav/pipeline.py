@@ -34,6 +34,7 @@ __all__ = [
     "FrameEvent",
     "ImuSample",
     "Pipeline",
+    "gravity_block",
     "imu_samples",
     "merge_sources",
     "run_filter",
@@ -115,11 +116,11 @@ def _check_imu_arrays(t, gyro_rad_s, acc_m_s2, airspeed_m_s):
 def merge_sources(*sources: Iterable[Event]) -> Iterator[Event]:
     """The events of all sources in one stream, by arrival time (each source in arrival order);
     at equal times an IMU sample comes after the frames and observations, which it releases."""
-    def keyed(src: Iterable[Event], rank: int) -> Iterator[tuple[float, int, Event]]:
+    def keyed(src: Iterable[Event]) -> Iterator[tuple[float, int, Event]]:
         for ev in src:
             yield (ev.t_arrival, 1 if isinstance(ev, ImuSample) else 0, ev)
 
-    for _, _, ev in heapq.merge(*(keyed(s, i) for i, s in enumerate(sources)), key=lambda x: (x[0], x[1])):
+    for _, _, ev in heapq.merge(*(keyed(s) for s in sources), key=lambda x: (x[0], x[1])):
         yield ev
 
 
