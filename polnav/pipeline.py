@@ -129,35 +129,53 @@ class _GravityBlock:
     the block's last sample by the gyro's rotation since it (a boxcar anti-alias against
     vibration without a plain average's lag, like EKF2's delta velocities rotated into one
     frame): to first order, ``a_i -> a_i - (Theta_e - Theta_i) x a_i``, ``Theta`` the gyro's
-    integral. The airspeed is averaged over the same block."""
+    integral, so the mean is ``(S_a - Theta_e x S_a + sum Theta_i x a_i) / k``. The airspeed is
+    averaged over the same block. Scalar float arithmetic: a few 3-vectors per sample."""
 
     def __init__(self, k: int) -> None:
         self.k = k
-        self._theta = np.zeros(3)
-        self._a: list[NDArray] = []
-        self._th: list[NDArray] = []
+        self._theta = [0.0, 0.0, 0.0]
+        self._last: tuple[float, list[float]] | None = None
+        self._reset()
+
+    def _reset(self) -> None:
+        self._n = 0
+        self._sa = [0.0, 0.0, 0.0]
+        self._sta = [0.0, 0.0, 0.0]
         self._v: list[float] = []
-        self._last: tuple[float, NDArray] | None = None
 
     def add(self, s: ImuSample) -> tuple[NDArray, float | None] | None:
         """Add a sample; at a block's end, its mean specific force and mean airspeed."""
+        th = self._theta
         if self._last is not None:
             t0, w0 = self._last
-            self._theta = self._theta + w0 * (s.t - t0)
-        self._last = (s.t, s.gyro_rad_s)
+            dt = s.t - t0
+            th[0] += w0[0] * dt
+            th[1] += w0[1] * dt
+            th[2] += w0[2] * dt
+        self._last = (s.t, s.gyro_rad_s.tolist())
         if s.acc_m_s2 is None:
             return None
-        self._a.append(s.acc_m_s2)
-        self._th.append(self._theta)
+        ax, ay, az = s.acc_m_s2.tolist()
+        sa, sta = self._sa, self._sta
+        sa[0] += ax
+        sa[1] += ay
+        sa[2] += az
+        sta[0] += th[1] * az - th[2] * ay
+        sta[1] += th[2] * ax - th[0] * az
+        sta[2] += th[0] * ay - th[1] * ax
         if s.airspeed_m_s is not None:
             self._v.append(s.airspeed_m_s)
-        if len(self._a) < self.k:
+        self._n += 1
+        if self._n < self.k:
             return None
-        a = np.array(self._a)
-        dth = self._theta - np.array(self._th)
-        mean = (a - np.cross(dth, a)).mean(axis=0)
-        v = float(np.mean(self._v)) if self._v else None
-        self._a, self._th, self._v = [], [], []
+        k = self._n
+        mean = np.array([(sa[0] - (th[1] * sa[2] - th[2] * sa[1]) + sta[0]) / k,
+                         (sa[1] - (th[2] * sa[0] - th[0] * sa[2]) + sta[1]) / k,
+                         (sa[2] - (th[0] * sa[1] - th[1] * sa[0]) + sta[2]) / k])
+        v = sum(self._v) / len(self._v) if self._v else None
+        self._reset()
+        th[0] = th[1] = th[2] = 0.0  # only differences within a block count: keep Theta small
         return mean, v
 
 
