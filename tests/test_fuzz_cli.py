@@ -45,6 +45,17 @@ def run(argv: list[str]) -> tuple[int, str, str]:
     return rc, out.getvalue(), shown + err.getvalue()
 
 
+def run_case(target: str, cmd: str, argv: list[str]) -> tuple[int, str, str] | None:
+    """One fuzz case of ``polnav cmd``: run, check the exit; None after a usage error (counted)."""
+    cases(target)
+    rc, out, err = run(argv)
+    check_exit(target, cmd, argv, rc, err)
+    if rc == 2:
+        cli_error(target)
+        return None
+    return rc, out, err
+
+
 def check_exit(target: str, cmd: str, argv: list[str], rc, err: str) -> None:
     """Exit 0, 1 or 2; exit 2 with one ``polnav <cmd>: error:`` line on stderr."""
     if isinstance(rc, BaseException):
@@ -101,12 +112,10 @@ SUN_OPTIONS = {"--time": (GOOD_TIME, time_text()), "--lat": ("46.8", number_text
 def test_fuzz_cli_sun(data):
     T = "cli sun"
     argv = ["sun", *options(data.draw, SUN_OPTIONS)] + (["--json"] if data.draw(st.booleans(), "json") else [])
-    cases(T)
-    rc, out, err = run(argv)
-    check_exit(T, "sun", argv, rc, err)
-    if rc == 2:
-        cli_error(T)
+    r = run_case(T, "sun", argv)
+    if r is None:
         return
+    rc, out, err = r
     check(T, rc == 0, f"sun exit {rc}")
     if "--json" in argv:
         try:
@@ -170,12 +179,10 @@ def test_fuzz_cli_render(files, data):
         "--truth": (None, st.sampled_from([str(d / "truth.json"), str(d / "folder.png"), str(d / "no" / "t.json")])),
     }
     argv = ["render", *options(data.draw, spec, )]
-    cases(T)
-    rc, stdout, err = run(argv)
-    check_exit(T, "render", argv, rc, err)
-    if rc == 2:
-        cli_error(T)
+    r = run_case(T, "render", argv)
+    if r is None:
         return
+    rc, stdout, err = r
     check(T, rc == 0, f"render exit {rc}")
     for line in stdout.splitlines():
         check(T, Path(line).is_file(), f"render printed {line!r}, not a file")
@@ -204,12 +211,10 @@ def test_fuzz_cli_estimate(files, data):
                                                st.lists(number_text(), min_size=1, max_size=4).map(",".join))),
     }
     argv = ["estimate", *frames, *options(data.draw, spec), "--json"]
-    cases(T)
-    rc, out, err = run(argv)
-    check_exit(T, "estimate", argv, rc, err)
-    if rc == 2:
-        cli_error(T)
+    r = run_case(T, "estimate", argv)
+    if r is None:
         return
+    rc, out, err = r
     try:
         recs = [strict_json(line) for line in out.splitlines()]
     except ValueError as exc:
@@ -234,12 +239,10 @@ def test_fuzz_cli_estimate_text_output(files, data):
     argv = ["estimate", *frames, "--camera", files["cam"], *options(data.draw, {
         "--roll": (None, number_text()), "--pitch": (None, number_text()), "--time": (None, time_text()),
         "--lat": (None, number_text()), "--lon": (None, number_text())})]
-    cases(T)
-    rc, out, err = run(argv)
-    check_exit(T, "estimate", argv, rc, err)
-    if rc == 2:
-        cli_error(T)
+    r = run_case(T, "estimate", argv)
+    if r is None:
         return
+    rc, out, err = r
     try:
         recs = strict_json_stream(out)
     except ValueError as exc:
