@@ -12,7 +12,7 @@ on the IMU's clock. Every observation also exposes the generic ``kind``, ``z``, 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
@@ -66,10 +66,6 @@ class Observation:
     def ref(self) -> NDArray[np.float64] | None:
         """The NED reference the value is compared with, where the model needs one."""
         return None
-
-    def delayed(self, t_arrival: float) -> Observation:
-        """The same observation arriving at ``t_arrival``."""
-        return replace(self, t_arrival=t_arrival)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -33,6 +33,8 @@ def test_the_fix_turns_into_body_once_and_its_observations_carry_full_covariance
     R = cam.R_body_camera
     np.testing.assert_allclose(fix.cov_body, R @ fix.sun.cov_camera @ R.T)
     sun, rp = fix.observations(t=2.0, t_arrival=2.05)
+    head = fix.heading_observation(t=2.0)
+    assert head.heading_rad == fix.heading.heading_rad and head.var_rad2 == pytest.approx(fix.heading.sigma_rad**2)
     assert isinstance(sun, SunObservation) and isinstance(rp, RollPitchObservation)
     assert (sun.t, sun.t_arrival, rp.t, rp.t_arrival) == (2.0, 2.05, 2.0, 2.05)
     np.testing.assert_array_equal(sun.sun_ned, eph.sun_ned / np.linalg.norm(eph.sun_ned))

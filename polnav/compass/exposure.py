@@ -112,13 +112,14 @@ class CompassFix:
                                     roll_pitch_rad=np.array([h.roll_rad, h.pitch_rad]), cov_rad2=h.cov)
 
     def heading_observation(self, t: float, t_arrival: float | None = None) -> HeadingObservation | None:
-        """The heading with its sigma (sun, ephemeris and the tilt's uncertainty), or None. Not
-        among :meth:`observations`: it is derived from the sun and the tilt they already give."""
+        """The heading with its sigma (sun, ephemeris and the tilt's uncertainty), or None (also
+        when its sigma is 0, an exactness no observation can claim). Not among
+        :meth:`observations`: it is derived from the sun and the tilt they already give."""
         h = self.heading
-        if h is None or not h.valid:
+        if h is None or not h.valid or not h.sigma_rad > 0:
             return None
         return HeadingObservation(t=t, t_arrival=t if t_arrival is None else t_arrival, heading_rad=h.heading_rad,
-                                  var_rad2=max(h.sigma_rad**2, 1e-30))
+                                  var_rad2=h.sigma_rad**2)
 
     def observations(self, t: float, t_arrival: float | None = None) -> list[Observation]:
         """Every observation this exposure gives (sun, roll/pitch), for the filter."""
