@@ -18,8 +18,8 @@ LAYERS = {
     "observations": 2, "imu": 2,
     "sun": 3, "geomag": 3, "sky": 4, "optics": 5, "camera": 6, "io": 7, "compass": 8,
     "filter": 9, "sim": 9,
-    "pipeline": 10,
-    "estimate": 11, "viz": 11, "recording": 11,
+    "pipeline": 10, "viz": 10,
+    "estimate": 11, "recording": 11,
     "demo": 12, "bench": 12, "replay": 12, "mavlink": 12,
     "cli": 13, "__main__": 14,
 }
