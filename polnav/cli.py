@@ -180,6 +180,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_number(0, 2**63 - 1, integer=True), default=0, metavar="N",
                    help="noise seed (default 0)")
 
+    p = sub.add_parser("replay", help="replay flight logs: what a polarization compass would have given, beside the autopilot",
+                       description="Replay ArduPilot DataFlash (.bin), MAVLink telemetry (.tlog) and PX4 (.ulg) logs, "
+                       "detected from their content. A polarization camera is synthesized along the autopilot's logged "
+                       "attitude at the log's GPS time and place (or --time/--lat/--lon), polnav's filter runs on the "
+                       "log's own gyro and accelerometer with its observations, and the result is compared with the "
+                       "autopilot (heading, roll, pitch: RMS, max, in turns) and the magnetometer's heading. A log "
+                       "whose IMU is too thin for gyro propagation, or without time and place, is refused with the "
+                       "reason. Prints a table per log, or with --json one JSON line per log.",
+                       epilog="exit codes: 0 every log replayed; 2 a log was refused (its record says why) or a bad "
+                       "argument; 130 interrupted (Ctrl-C, SIGTERM)")
+    p.add_argument("logs", nargs="+", metavar="LOG", help="flight logs (.bin, .tlog, .ulg; the content decides)")
+    p.add_argument("--camera", metavar="CAMERA.json", help="camera file (default: built-in fisheye DoFP, 1224x1024)")
+    p.add_argument("--observations", choices=("model", "render"), default="model",
+                   help="model: the compass' observation model with its own sigma (fast); render: draw each "
+                   "frame and run the compass on it (default model)")
+    p.add_argument("--camera-rate", type=_number(0.0, 1000.0, lo_open=True), default=None, metavar="HZ",
+                   help="exposures per second (default 10 for model, 1 for render)")
+    p.add_argument("--sun-sigma", type=_number(0.0, 45.0, lo_open=True), default=None, metavar="DEG",
+                   help="the model's sun sigma, degrees (default: the compass' Cramer-Rao bound for the camera "
+                   "under a clear sky)")
+    p.add_argument("--frames", metavar="DIR", help="recorded frames instead, named by their exposure time in integer "
+                   "microseconds on the log's boot clock (ArduPilot TimeUS, PX4 timestamp): <us>.png, or "
+                   "<us>_<angle>deg.png for a stack camera")
+    _add_place(p, required=False)
+    p.add_argument("--filter", choices=("ekf", "ukf"), default="ekf", help="attitude filter (default ekf)")
+    p.add_argument("--seed", type=_number(0, 2**63 - 1, integer=True), default=0, metavar="N",
+                   help="observation noise seed (default 0)")
+    p.add_argument("--out", metavar="DIR", help="write per log <log>_states.parquet, <log>_innovations.parquet, "
+                   "<log>_mag.parquet and a PNG report <log>_report.png")
+    p.add_argument("--rrd", metavar="FILE", help="write a Rerun recording (open it with: rerun FILE); with several "
+                   "logs, one per log named FILE's stem + _<log>.rrd")
+    p.add_argument("--json", action="store_true", help="one JSON line per log instead of the table")
+    p.add_argument("--jobs", type=_number(1, 256, integer=True), default=1, metavar="N",
+                   help="replay the logs in N processes (default 1)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run the replays on a Dask distributed scheduler "
+                   "(e.g. tcp://10.0.0.5:8786; pip install 'polnav[fleet]')")
+
     p = sub.add_parser("bench", help="measure speed on this computer: sun, rendering, Stokes, compass, filter step",
                        description="Quick benchmarks of what runs on a companion computer (about a minute). The long "
                                    "accuracy benchmarks (BROAD, the flight Monte Carlo, the compass and mirror "
@@ -271,6 +308,56 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from polnav.estimate import json_line
+    from polnav.replay import ReplayOptions, replay_logs
+    from polnav.replay.text import result_table, summary_table
+    from polnav.timeconv import to_posix_seconds
+
+    if args.dask is not None and args.jobs != 1:
+        raise PolnavError("--jobs and --dask are two ways to run in parallel: give one")
+    opts = ReplayOptions(observations=args.observations, camera_path=args.camera, camera_rate_hz=args.camera_rate,
+                         frames_dir=args.frames, utc_start=None if args.time is None else float(to_posix_seconds(args.time)),
+                         lat_deg=args.lat, lon_deg=args.lon, alt_m=args.alt, kind=args.filter, seed=args.seed,
+                         sun_sigma_deg=args.sun_sigma, keep_images=args.rrd is not None)
+    if args.camera:
+        opts.camera()  # a bad camera file is a usage error before any log is read
+    results = []
+    try:
+        for res in replay_logs(args.logs, opts, jobs=args.jobs, dask_address=args.dask):
+            results.append(res)
+            if not res.valid:
+                print(f"polnav replay: {res.log}: refused: {res.reason}", file=sys.stderr)
+            _write_outputs(res, args)
+            print(json_line(res.record()) if args.json else result_table(res), flush=True)
+    except KeyboardInterrupt:
+        print(f"polnav replay: interrupted after {len(results)} of {len(args.logs)} logs", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if len(results) > 1 and not args.json:
+        print(summary_table(results))
+    return EXIT_USAGE if any(not r.valid for r in results) else EXIT_OK
+
+
+def _write_outputs(res, args: argparse.Namespace) -> None:
+    """The replay's files for one log: tables and report (``--out``), recording (``--rrd``)."""
+    from pathlib import Path
+
+    if not res.valid:
+        return
+    stem = Path(res.log).name.replace(".", "_")
+    if args.out:
+        from polnav.replay.report import write_report_png, write_tables
+
+        out = Path(args.out)
+        write_tables(res, out)
+        write_report_png(res, out / f"{stem}_report.png")
+    if args.rrd:
+        from polnav.recording import write_replay
+
+        rrd = Path(args.rrd)
+        write_replay(rrd if len(args.logs) == 1 else rrd.with_name(f"{rrd.stem}_{stem}.rrd"), res)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from polnav.bench import BENCH_NAMES, run_benchmarks
 
@@ -279,7 +366,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"sun": _cmd_sun, "render": _cmd_render, "estimate": _cmd_estimate, "demo": _cmd_demo,
-            "bench": _cmd_bench}
+            "replay": _cmd_replay, "bench": _cmd_bench}
 
 
 def _terminate(signum: int, frame: object) -> None:

@@ -62,7 +62,9 @@ class Truth:
 
     @property
     def leap(self) -> int:
-        return 18 if self.utc_offset_s > 1483228800 else 17
+        # GPS - UTC: 16 s from 2012-07-01, 17 s from 2015-07-01, 18 s from 2017-01-01 (IERS)
+        utc = self.utc_offset_s + self.t0_s
+        return 18 if utc >= 1483228800 else 17 if utc >= 1435708800 else 16 if utc >= 1341100800 else 15
 
 
 def quat_zyx(roll, pitch, yaw):
@@ -222,3 +224,23 @@ def write_tlog(path, truth: Truth, *, v1: bool = False, autopilot: int = 3,
     with open(path, "wb") as f:
         for _, _, b in out:
             f.write(b)
+
+
+def truth_of_flight(flight, *, t0_s: float = 30.0, att_hz: float = 25.0, mag_ned_ut=None) -> Truth:
+    """A :class:`Truth` whose IMU, attitude and place are those of a polnav simulated flight
+    (``polnav.sim.simulate_flight``): IMU at the flight's rate, attitude at ``att_hz``, UTC of the
+    flight's start at boot ``t0_s``; the magnetometer the NED field ``mag_ned_ut`` in body (or
+    the default field when None)."""
+    tr = Truth(duration_s=flight.duration_s, imu_hz=flight.imu_rate_hz, att_hz=att_hz, t0_s=t0_s,
+               utc_offset_s=flight.start_time_s - t0_s, lat_deg=flight.lat_deg, lon_deg=flight.lon_deg,
+               alt_m=flight.alt_m, n_imu=1)
+    tr.t_imu = t0_s + flight.t
+    tr.gyro = flight.gyro_meas
+    tr.accel = flight.acc_meas
+    tr.t_att = t0_s + np.arange(int(flight.duration_s * att_hz)) / att_hz
+    e = flight.euler_at(tr.t_att - t0_s)
+    tr.roll, tr.pitch, tr.yaw = e[:, 0], e[:, 1], (e[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    if mag_ned_ut is not None:
+        R = flight._rotation_at(tr.t_att - t0_s).as_matrix()  # body -> NED
+        tr.mag_ut = np.einsum("nji,j->ni", R, np.asarray(mag_ned_ut, float))
+    return tr
