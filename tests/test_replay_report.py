@@ -4,6 +4,7 @@ record, and a PNG report of the expected size that is not blank; nothing for a r
 from __future__ import annotations
 
 import json
+from dataclasses import fields, replace
 
 import cv2
 import numpy as np
@@ -134,9 +135,11 @@ def test_the_png_is_1600_by_1200_and_not_blank(tmp_path):
     assert (img.min(axis=2) < 200).mean() > 0.02  # ink, not only white
 
 
-def test_a_png_without_innovations_or_magnetometer_is_still_drawn(tmp_path):
-    r = _result(mag=False)
-    r.innovations = None
+@pytest.mark.parametrize("n", [0, 1])
+def test_a_series_of_no_or_one_row_is_still_drawn(tmp_path, n):
+    r = _result(mag=n == 1)
+    r.series = replace(r.series, **{f.name: getattr(r.series, f.name)[:n] for f in fields(r.series)})
+    r.innovations = None if n == 0 else r.innovations
     assert cv2.imread(str(write_report_png(r, tmp_path / "r.png"))).shape == (1200, 1600, 3)
 
 

@@ -144,9 +144,9 @@ def write_report_png(result: ReplayResult, path: str | Path) -> Path | None:
     for k, ax in enumerate(axes):
         _shade(ax, s, label=k == 0)
         ax.grid(alpha=0.3)
+        ax.margins(x=0)
         ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=10, framealpha=0.9, markerscale=2)
     axes[-1].set_xlabel("time on the log's boot clock (s)", fontsize=11)
-    axes[-1].set_xlim(s.t[0], s.t[-1])
     fig.suptitle(_title(result), fontsize=13)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
@@ -158,7 +158,7 @@ def _title(r: ReplayResult) -> str:
     head = f"{Path(r.log).name}  |  {r.vehicle or 'vehicle unknown'}  |  {r.format or 'format unknown'}"
     if r.duration_s is not None:
         head += f"  |  {r.duration_s:.0f} s"
-    obs = f"{r.observation_mode or 'observations'}: {r.observations} ({r.accepted} accepted, {r.rejected} rejected)"
+    obs = f"observations ({r.observation_mode or 'none'}): {r.observations}, {r.accepted} accepted, {r.rejected} rejected"
     rms = [f"{_figure_name(k)} {v:.2f}{' deg' if k.endswith('_deg') else ''}" for k, v in r.vs_autopilot.items()
            if "rms" in k and isinstance(v, (int, float)) and np.isfinite(v)]
     return "\n".join([head, obs] + (["vs autopilot: " + ",  ".join(rms)] if rms else []))
@@ -181,18 +181,21 @@ def _heading_panel(ax: Axes, s: ReplaySeries, mag: dict[str, NDArray] | None) ->
     ax.plot(s.t, yaw, color=_POLNAV, lw=1.6, label="polnav")
     ap = yaw - s.diff_deg[:, 2]
     ax.plot(s.t, ap, color=_AUTOPILOT, lw=1.1, ls="--", label="autopilot")
-    if mag is not None:
+    m = np.array([])
+    if mag is not None and s.t.size:
         near = np.interp(mag["t"], s.t, yaw)
-        ax.plot(mag["t"], near + _wrap180(mag["heading_deg"] - near), ".", color=_MAG, ms=3, label="magnetometer")
-    _fit(ax, yaw, ap, pad=5.0)
-    ax.yaxis.set_major_locator(MaxNLocator(nbins=7, steps=[1, 1.5, 3, 4.5, 9, 10]))
+        m = near + _wrap180(mag["heading_deg"] - near)
+        ax.plot(mag["t"], m, ".", color=_MAG, ms=3, label="magnetometer")
+    _fit(ax, yaw, ap, m, pad=5.0)
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=7, steps=[1, 2, 3, 5, 9, 10]))
     ax.yaxis.set_major_formatter(FuncFormatter(_compass))
     ax.set_ylabel("heading (deg)", fontsize=11)
 
 
 def _compass(v: float, _pos: int) -> str:
-    h = round(v) % 360
-    return f"{h} {'NESW'[h // 90]}" if h % 90 == 0 else f"{h}"
+    """A heading tick modulo 360, with its cardinal point on the quarters (``90 E``)."""
+    h = round(v % 360.0, 1) % 360.0
+    return f"{h:g} {'NESW'[int(h) // 90]}" if h % 90 == 0 else f"{h:g}"
 
 
 def _wrap180(a: NDArray) -> NDArray:
@@ -201,9 +204,12 @@ def _wrap180(a: NDArray) -> NDArray:
 
 def _fit(ax: Axes, *lines: NDArray, pad: float) -> None:
     """The y range of ``lines`` and a margin: the lines set the scale, a wide early band is clipped."""
-    lo, hi = min(np.nanmin(y) for y in lines), max(np.nanmax(y) for y in lines)
-    margin = 0.1 * (hi - lo) + pad
-    ax.set_ylim(lo - margin, hi + margin)
+    y = np.concatenate([np.ravel(v) for v in lines])
+    y = y[np.isfinite(y)]
+    if y.size:
+        lo, hi = y.min(), y.max()
+        margin = 0.1 * (hi - lo) + pad
+        ax.set_ylim(lo - margin, hi + margin)
 
 
 def _angle_panel(ax: Axes, s: ReplaySeries, i: int) -> None:
