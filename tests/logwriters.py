@@ -244,3 +244,18 @@ def truth_of_flight(flight, *, t0_s: float = 30.0, att_hz: float = 25.0, mag_ned
         R = flight._rotation_at(tr.t_att - t0_s).as_matrix()  # body -> NED
         tr.mag_ut = np.einsum("nji,j->ni", R, np.asarray(mag_ned_ut, float))
     return tr
+
+
+def corrupt(data: bytes, cut: float | None, flips, garbage) -> bytes:
+    """``data`` cut to the fraction ``cut`` (None: whole), its bits flipped at ``flips``
+    ``(fraction, bit)``, and ``garbage`` ``(fraction, bytes)`` written over it."""
+    b = bytearray(data)
+    if cut is not None:
+        b = b[:int(cut * len(b))]
+    for where, bit in flips:
+        if b:
+            b[min(len(b) - 1, int(where * len(b)))] ^= 1 << bit
+    if garbage is not None and b:
+        i = int(garbage[0] * len(b))
+        b[i:i + len(garbage[1])] = garbage[1]
+    return bytes(b)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from logwriters import G, Truth, write_dataflash, write_tlog
+from logwriters import G, Truth, corrupt, write_dataflash, write_tlog
 from polnav.errors import PolnavError
 from polnav.io.logs import (FlightLog, detect_format, gps_to_utc, leap_seconds_at, read_log)
 from polnav.geometry import euler_zyx_from_quat
@@ -362,17 +362,8 @@ def _bytes(name: str) -> bytes:
        garbage=st.one_of(st.none(), st.tuples(st.floats(0, 1), st.binary(max_size=3000))),
        ext=st.sampled_from([".bin", ".tlog", ".ulg", ".txt", ""]))
 def test_corrupted_real_logs_give_a_log_or_a_reason(tmp_path, name, cut, flips, garbage, ext):
-    b = bytearray(_bytes(name))
-    if cut is not None:
-        b = b[:int(cut * len(b))]
-    for where, bit in flips:
-        if b:
-            b[min(len(b) - 1, int(where * len(b)))] ^= 1 << bit
-    if garbage is not None and b:
-        i = int(garbage[0] * len(b))
-        b[i:i + len(garbage[1])] = garbage[1]
     p = tmp_path / ("x" + ext)
-    p.write_bytes(bytes(b))
+    p.write_bytes(corrupt(_bytes(name), cut, flips, garbage))
     try:
         log = read_log(p)
     except PolnavError as e:

@@ -112,3 +112,20 @@ def test_an_unreadable_file_is_a_refused_result(tmp_path):
     p.write_bytes(b"")
     res = replay_path(p, FAST)
     assert not res.valid and res.format is None and res.reason
+
+
+
+def test_corrupt_imu_samples_are_dropped_and_said_or_the_log_refused(tmp_path, flight):
+    tr = truth_of_flight(flight)
+    tr.gyro = tr.gyro.copy()
+    tr.gyro[1000] = [0.0, 250.0, 0.0]  # one flipped exponent
+    path = tmp_path / "one.bin"
+    write_dataflash(path, tr)
+    res = replay_path(path, FAST)
+    assert res.valid, res.reason
+    assert any("dropped 1 samples with impossible values" in n for n in res.notes)
+    _within_sigma(res)
+    tr.gyro[4000:4100] = 500.0  # a second of garbage: the IMU stops
+    write_dataflash(path, tr)
+    res = replay_path(path, FAST)
+    assert not res.valid and "stops for 1.0" in res.reason

@@ -14,7 +14,10 @@ from polnav.progress import progress
 from polnav.replay.result import ReplayResult
 from polnav.replay.run import ReplayOptions, replay_path
 
-__all__ = ["replay_logs"]
+__all__ = ["DASK_CONNECT_TIMEOUT_S", "replay_logs"]
+
+#: How long to try reaching a Dask scheduler (s).
+DASK_CONNECT_TIMEOUT_S = 10.0
 
 
 def replay_logs(paths: Sequence[str | Path], options: ReplayOptions = ReplayOptions(), *, jobs: int = 1,
@@ -55,7 +58,7 @@ def _on_dask(paths: list[str], options: ReplayOptions, address: str) -> Iterator
     except ImportError:
         raise PolnavError("--dask needs Dask's distributed scheduler: pip install 'polnav[fleet]'") from None
     try:
-        client = Client(address, timeout="10s")
+        client = Client(address, timeout=f"{DASK_CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError, ValueError) as e:
         raise PolnavError(f"cannot reach the Dask scheduler at {address}: {e}") from None
     try:
