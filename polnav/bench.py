@@ -24,9 +24,9 @@ if TYPE_CHECKING:
     from polnav.filter import AttitudeFilter
 
 __all__ = ["BENCH_NAMES", "BENCHES", "bench_compass", "bench_filter", "bench_filter_speed", "bench_render",
-           "bench_stokes", "bench_sun", "best_time", "compass_cases", "one_core", "report", "run_benchmarks"]
+           "bench_replay", "bench_stokes", "bench_sun", "best_time", "compass_cases", "one_core", "report", "run_benchmarks"]
 
-BENCH_NAMES = ("sun", "render", "stokes", "compass", "filter")
+BENCH_NAMES = ("sun", "render", "stokes", "compass", "filter", "replay")
 
 Rows = Iterator[tuple[str, str]]
 
@@ -275,8 +275,30 @@ def bench_filter(repeat: int) -> Rows:
                f"{100 * r['cpu_share']:.1f} % of one core")
 
 
+def bench_replay(repeat: int, duration_s: float = 60.0, imu_rate_hz: float = 400.0, n_render: int = 5) -> Rows:
+    """A log replayed (:func:`polnav.replay.replay_log`) on one core: a simulated flight of
+    ``duration_s`` at ``imu_rate_hz`` as a log (:func:`polnav.sim.log.flight_log`, no file read),
+    the ``model`` path at the default 10 Hz camera (the compass' sigma computed once before, as
+    a fleet of logs with one camera does), and the ``render`` path's frames per second on
+    ``n_render`` 1224x1024 frames; then a real log read (its reader's speed)."""
+    from polnav.replay import ReplayOptions, replay_log
+    from polnav.sim import simulate_flight
+    from polnav.sim.log import flight_log
+
+    log = flight_log(simulate_flight(duration_s, imu_rate_hz, seed=0))
+    quiet = ReplayOptions(show_progress=False)
+    with one_core():
+        best = best_time(lambda: replay_log(log, quiet), repeat)
+        yield (f"replay model: {duration_s:g} s of {imu_rate_hz:g} Hz IMU, 10 Hz camera",
+               f"{best:.3f} s, {duration_s / best:.0f}x real time (target 500x)")
+        short = flight_log(simulate_flight(float(n_render), imu_rate_hz, seed=0))
+        render = ReplayOptions(observations="render", show_progress=False)
+        best = best_time(lambda: replay_log(short, render), max(1, repeat // 2))
+        yield f"replay render: {n_render} frames 1224x1024 (render + compass + filter)", f"{n_render / best:.2f} frames/s"
+
+
 BENCHES: dict[str, Callable[[int], Rows]] = {"sun": bench_sun, "render": bench_render, "stokes": bench_stokes,
-                                            "compass": bench_compass, "filter": bench_filter}
+                                            "compass": bench_compass, "filter": bench_filter, "replay": bench_replay}
 
 
 def report(title: str, rows: Iterable[tuple[str, str]], repeat: int | None = None) -> list[tuple[str, str]]:

@@ -222,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "accuracy benchmarks (BROAD, the flight Monte Carlo, the compass and mirror "
                                    "calibration benches) are scripts in sims/.")
     p.add_argument("what", nargs="*", type=_bench_name, metavar="NAME",
-                   help="which benchmarks: sun, render, stokes, compass, filter (default: all)")
+                   help="which benchmarks: sun, render, stokes, compass, filter, replay (default: all)")
     p.add_argument("--repeat", type=_number(1, 1000, integer=True), default=5, metavar="N",
                    help="timed repetitions, best is reported (default 5)")
     return parser
@@ -342,12 +342,12 @@ def _write_outputs(res, args: argparse.Namespace) -> None:
     """The replay's files for one log: tables and report (``--out``), recording (``--rrd``)."""
     from pathlib import Path
 
+    from polnav.replay.report import file_stem, write_report_png, write_tables
+
     if not res.valid:
         return
-    stem = Path(res.log).name.replace(".", "_")
+    stem = file_stem(res.log)
     if args.out:
-        from polnav.replay.report import write_report_png, write_tables
-
         out = Path(args.out)
         write_tables(res, out)
         write_report_png(res, out / f"{stem}_report.png")

@@ -20,8 +20,9 @@ LAYERS = {
     "filter": 9, "sim": 9,
     "pipeline": 10, "viz": 10,
     "estimate": 11, "recording": 11,
-    "demo": 12, "bench": 12, "replay": 12, "mavlink": 12,
-    "cli": 13, "__main__": 14,
+    "demo": 12, "replay": 12, "mavlink": 12,
+    "bench": 13,  # measures everything below it, the replay and the companion included
+    "cli": 14, "__main__": 15,
 }
 
 

@@ -150,3 +150,21 @@ def read_camera_spec(path):
     from polnav.io import read_camera
 
     return read_camera(path).spec
+
+
+
+def test_rrd_recording_of_a_replay(logs, tmp_path, capsys):
+    from test_recording import _temporal_rows
+
+    rrd = tmp_path / "a.rrd"
+    code = main(["replay", str(logs / "a.bin"), "--sun-sigma", "0.05", "--rrd", str(rrd)])
+    capsys.readouterr()
+    assert code == 0
+    rows, static = _temporal_rows(rrd)
+    res = replay_path(logs / "a.bin", ReplayOptions(sun_sigma_deg=0.05, show_progress=False))
+    n = res.series.t.size
+    assert rows["/world/polnav/body"] == n
+    assert rows["/world/autopilot/body"] == np.isfinite(res.series.autopilot_q_nb[:, 0]).sum()
+    assert rows["/series/test_ratio/sun"] == np.sum(res.innovations["kind"] == "sun")
+    assert rows["/events"] == 2  # the log's message and its mode change
+    assert "/record" in static

@@ -154,7 +154,8 @@ def _replay(log: FlightLog, o: ReplayOptions, res: ReplayResult) -> None:
         raise ReplayRefused(f"no usable sky during the log: the sun is {elev.min():.1f} to {elev.max():.1f} deg high "
                             f"(night below the compass' limit) or the camera never faces the sky")
     if o.mode == "model":
-        sigma = o.sun_sigma_deg if o.sun_sigma_deg is not None else model_sigma_deg(camera, exposures)
+        sigma = o.sun_sigma_deg if o.sun_sigma_deg is not None else model_sigma_deg(
+            camera, exposures, camera_key=str(Path(o.camera_path).resolve()) if o.camera_path else "default")
         obs = model_observations(exposures, sigma, o.seed)
         res.filter["model_sigma_deg"] = sigma
         hist = run_filter(imu.t, imu.gyro_rad_s, imu.acc_m_s2, obs, kind=o.kind, record_every=record_every,

@@ -89,15 +89,27 @@ def exposure_times(t_start: float, t_end: float, rate_hz: float) -> NDArray[np.f
     return t_start + np.arange(n) / rate_hz
 
 
-def model_sigma_deg(camera: Camera, exposures: Exposures) -> float:
+def model_sigma_deg(camera: Camera, exposures: Exposures, camera_key: str | None = None) -> float:
     """The compass' sun sigma for ``camera`` (deg, the larger axis of its Cramer-Rao bound)
-    under a clear Rayleigh sky at the middle usable exposure's sun, level (the camera up)."""
+    under a clear Rayleigh sky, level (the camera up), with the sun at the middle usable
+    exposure's elevation rounded to a degree and due north. Kept per ``camera_key`` (a name of
+    the camera, e.g. its file; None: not kept) and elevation: a bound takes seconds."""
     k = np.flatnonzero(exposures.usable)
     if k.size == 0:
         raise ReplayRefused("the sky is never usable during the log (night, or the camera never faces the sky)")
-    mid = int(k[k.size // 2])
-    _, info = sun_crlb(camera, Scene(RayleighSky(), exposures.sun_ned[mid], np.eye(3)))
-    return float(info["sigma_deg"])
+    elev = round(float(exposures.elevation_deg[int(k[k.size // 2])]))
+    key = None if camera_key is None else (camera_key, elev)
+    if key not in _SIGMA_DEG:
+        e = np.deg2rad(elev)
+        sun_ned = np.array([np.cos(e), 0.0, -np.sin(e)])
+        _, info = sun_crlb(camera, Scene(RayleighSky(), sun_ned, np.eye(3)))
+        if key is None:
+            return float(info["sigma_deg"])
+        _SIGMA_DEG[key] = float(info["sigma_deg"])
+    return _SIGMA_DEG[key]
+
+
+_SIGMA_DEG: dict[tuple[str, int], float] = {}
 
 
 def model_observations(exposures: Exposures, sigma_deg: float, seed: int = 0) -> list[Observation]:
