@@ -21,8 +21,9 @@ LAYERS = {
     "pipeline": 10, "viz": 10,
     "estimate": 11, "recording": 11,
     "demo": 12, "replay": 12, "mavlink": 12,
-    "bench": 13,  # measures everything below it, the replay and the companion included
-    "cli": 14, "__main__": 15,
+    "companion": 13,  # the live pipeline on a MAVLink link
+    "bench": 14,  # measures everything below it, the replay and the companion included
+    "cli": 15, "__main__": 16,
 }
 
 
