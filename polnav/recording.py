@@ -185,36 +185,34 @@ class RecordingWriter:
                 self._rec.send_columns(entity, [_index(t)], rr.Arrows3D.columns(vectors=vec))
 
     def patterns(self, t_s: ArrayLike, aop_rad: Sequence[NDArray], dop: Sequence[NDArray],
-                 sun_camera: Sequence[NDArray | None]) -> None:
+                 sun_uv: Sequence[NDArray | None]) -> None:
         """Polarization patterns, one per time: ``aop_rad`` and ``dop`` ``(h, w)`` (image frame,
         NaN where invalid) as ``images/aop_dop`` (:func:`polnav.viz.aop_dop_image`: hue = AoP,
-        brightness = DoP) and ``images/dop`` (DoP 0..1, colour-mapped); ``sun_camera`` (camera
-        frame, or None) as an arrow ``images/*/sun`` from the image centre along the sun's
-        direction in the image plane, half the image's smaller side when the sun is on the image
-        plane, shorter as it nears the optical axis (no arrow without a fix)."""
+        brightness = DoP) and ``images/dop`` (DoP 0..1, colour-mapped); ``sun_uv`` the estimated
+        sun's pixel ``(u, v)`` in that image (None: no fix, or outside it) as a point
+        ``images/*/sun``."""
         t = _times(t_s)
         if not t.size:
             return
-        bgr, fmt_bgr, dop_bytes, fmt_dop, origins, vectors, counts = [], [], [], [], [], [], []
-        for a, p, s in zip(aop_rad, dop, sun_camera, strict=True):
+        bgr, fmt_bgr, dop_bytes, fmt_dop, points, counts = [], [], [], [], [], []
+        for a, p, uv in zip(aop_rad, dop, sun_uv, strict=True):
             a, p = np.asarray(a), np.asarray(p, dtype=np.float32)
             h, w = p.shape
             bgr.append(aop_dop_image(_Pattern(a, p, np.isfinite(a) & np.isfinite(p))).reshape(-1))
             fmt_bgr.append(rr.components.ImageFormat(width=w, height=h, color_model="BGR", channel_datatype="U8"))
             dop_bytes.append(np.ascontiguousarray(p).reshape(-1).view(np.uint8))
             fmt_dop.append(rr.components.ImageFormat(width=w, height=h, channel_datatype="F32"))
-            counts.append(0 if s is None else 1)
-            if s is not None:
-                origins.append((w / 2, h / 2))
-                vectors.append(np.asarray(s, dtype=np.float64)[:2] * min(h, w) / 2)
+            counts.append(0 if uv is None else 1)
+            if uv is not None:
+                points.append(np.asarray(uv, dtype=np.float64).reshape(2))
         index = [_index(t)]
         self._rec.send_columns("images/aop_dop", index, rr.Image.columns(buffer=bgr, format=fmt_bgr))
         self._style("images/dop", rr.DepthImage.from_fields(meter=1.0, depth_range=(0.0, 1.0), colormap="viridis"))
         self._rec.send_columns("images/dop", index, rr.DepthImage.columns(buffer=dop_bytes, format=fmt_dop))
-        arrows = rr.Arrows2D.columns(origins=np.reshape(origins, (-1, 2)), vectors=np.reshape(vectors, (-1, 2)))
+        marks = rr.Points2D.columns(positions=np.reshape(points, (-1, 2)))
         for entity in ("images/aop_dop/sun", "images/dop/sun"):
-            self._style(entity, rr.Arrows2D.from_fields(colors=[_RED], labels=["sun"]))
-            self._rec.send_columns(entity, index, arrows.partition(counts))
+            self._style(entity, rr.Points2D.from_fields(colors=[_RED], labels=["sun"], radii=[3.0]))
+            self._rec.send_columns(entity, index, marks.partition(counts))
 
     def test_ratios(self, kind: str, t_s: ArrayLike, test_ratio: ArrayLike, accepted: ArrayLike) -> None:
         """The innovation test ratios ``(n,)`` of the observations of ``kind`` as points at
@@ -285,7 +283,7 @@ def write_replay(target: str | Path, result: Any) -> None:
             _innovations(w, result.innovations)
         if result.images:
             w.patterns([i.t for i in result.images], [i.aop_rad for i in result.images],
-                       [i.dop for i in result.images], [i.sun_camera for i in result.images])
+                       [i.dop for i in result.images], [i.sun_uv for i in result.images])
         if result.events:
             w.events([e.t for e in result.events], [e.text for e in result.events],
                      [e.severity for e in result.events])

@@ -49,7 +49,8 @@ def _result(valid: bool = True) -> ReplayResult:
     sun_ned = np.tile([0.5, 0.5, -np.sqrt(0.5)], (t_sun.size, 1))
     images = [ReplayImage(t=10.0 + 10 * i, aop_rad=rng.uniform(0, np.pi, (H, W)).astype(np.float32),
                           dop=rng.uniform(0, 0.8, (H, W)).astype(np.float32),
-                          sun_camera=None if i == 2 else np.array([0.3, -0.2, 0.93]))
+                          sun_camera=None if i == 2 else np.array([0.3, -0.2, 0.93]),
+                          sun_uv=None if i == 2 else np.array([0.6 * W, 0.25 * H]))
               for i in range(N_IMAGES)]
     images[0].dop[0, 0] = np.nan  # an invalid sample
     events = [LogEvent(12.0, "Mode AUTO"), LogEvent(20.5, "EKF3 IMU0 is using GPS", 6),
@@ -136,9 +137,9 @@ def test_each_pattern_is_a_colour_image_and_a_dop_image_with_the_sun_where_fixed
     assert [len(b[0]) for b in buffers] == [H * W * 3] * N_IMAGES
     assert bytes(buffers[0][0]) == expected.tobytes()  # polnav's colour map, black where invalid
     assert "DepthImage:colormap" in static["/images/dop"].schema.names
-    arrows = _column(replay_rrd, "/images/aop_dop/sun", "Arrows2D:vectors")
-    assert [len(a) for a in arrows] == [1, 1, 0, 1, 1]  # none without a fix
-    np.testing.assert_allclose(arrows[0][0], [0.3 * H / 2, -0.2 * H / 2], rtol=1e-6)
+    marks = _column(replay_rrd, "/images/aop_dop/sun", "Points2D:positions")
+    assert [len(m) for m in marks] == [1, 1, 0, 1, 1]  # none without a fix
+    np.testing.assert_allclose(marks[0][0], [0.6 * W, 0.25 * H], rtol=1e-6)
 
 
 def test_events_are_text_logs_at_their_times(replay_rrd):

@@ -119,6 +119,14 @@ def test_render_path_runs_the_compass_on_rendered_frames(logs, small_camera):
     assert res.observation_mode == "render" and res.filter["compass_fixes"] >= 25
     # an exposure a second where the log has an attitude (its first ATT is 0.1 ms after the IMU)
     assert res.accepted >= 0.9 * res.observations and len(res.images) == 29
+    # the sun marked where the sky is unpolarized (Rayleigh: DoP 0 at the sun)
+    near = []
+    for im in res.images:
+        if im.sun_uv is not None:
+            j, i = np.round(im.sun_uv).astype(int)
+            if 0 <= i < im.dop.shape[0] and 0 <= j < im.dop.shape[1] and np.isfinite(im.dop[i, j]):
+                near.append(im.dop[i, j] < 0.1 * np.nanmax(im.dop))
+    assert len(near) > 10 and all(near)
     # the compass, blind to the attitude, against the logged truth: within its sigma
     s = res.series
     z = s.diff_deg[s.scored] / s.sigma_deg[s.scored]

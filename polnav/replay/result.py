@@ -47,13 +47,15 @@ class ReplaySeries:
 @dataclass(frozen=True)
 class ReplayImage:
     """One exposure's polarization pattern as the compass saw it (downsampled for display):
-    ``aop_rad`` and ``dop`` (H, W) float32 in the image frame, NaN where invalid, and the
-    estimated sun in the camera frame (``sun_camera``, None without a fix)."""
+    ``aop_rad`` and ``dop`` (H, W) float32 in the image frame, NaN where invalid, the estimated
+    sun in the camera frame (``sun_camera``) and its pixel ``sun_uv`` in these (H, W) images
+    (None without a fix, or for ``sun_uv`` when the sun is outside the image)."""
 
     t: float
     aop_rad: NDArray[np.float32]
     dop: NDArray[np.float32]
     sun_camera: NDArray[np.float64] | None
+    sun_uv: NDArray[np.float64] | None = None
 
 
 @dataclass

@@ -169,4 +169,11 @@ def pattern_image(camera: Camera, ev: FrameEvent, fix: CompassFix) -> ReplayImag
     aop = np.where(ok, img.aop, np.nan)[::step, ::step].astype(np.float32)
     dop = np.where(ok, img.dop, np.nan)[::step, ::step].astype(np.float32)
     sun = None if fix.choice is None else np.asarray(fix.choice.sun_camera, dtype=np.float64)
-    return ReplayImage(ev.t, aop, dop, sun)
+    uv = None
+    if sun is not None:
+        px = camera.lens.ray_to_pixel(sun)
+        if np.all(np.isfinite(px)):
+            # the thinned image's grid: sample (i, j) at raw pixel (u[0, 0] + j du, v[0, 0] + i dv)
+            u, v = img.u[::step, ::step], img.v[::step, ::step]
+            uv = np.array([(px[0] - u[0, 0]) / (u[0, 1] - u[0, 0]), (px[1] - v[0, 0]) / (v[1, 0] - v[0, 0])])
+    return ReplayImage(ev.t, aop, dop, sun, uv)
