@@ -19,9 +19,9 @@ def flight_log(flight: Flight, *, attitude_hz: float = 50.0, gps_hz: float = 5.0
     ``gps_hz`` at the flight's place, UTC = ``start_time_s`` + boot time."""
     notes: list[str] = []
     imu = make_imu("IMU[0]", 0, "simulated", flight.t, flight.gyro_meas, flight.acc_meas, notes)
-    t_att = np.arange(0.0, flight.duration_s, 1.0 / attitude_hz)
+    t_att = np.arange(0.0, flight.t[-1] + 1e-9, 1.0 / attitude_hz)
     att = make_attitude("simulated truth", t_att, notes, q=flight.q_at(t_att))
-    t_gps = np.arange(0.0, flight.duration_s, 1.0 / gps_hz)
+    t_gps = np.arange(0.0, flight.t[-1] + 1e-9, 1.0 / gps_hz)
     n = t_gps.size
     gps = make_gps("simulated GPS", t_gps, flight.start_time_s + t_gps, np.full(n, flight.lat_deg),
                    np.full(n, flight.lon_deg), np.full(n, flight.alt_m), np.full(n, 3), None, "simulated", notes)
