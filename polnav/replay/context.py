@@ -18,10 +18,10 @@ from polnav.io.logs.model import Attitude, FlightLog
 __all__ = ["MAX_IMU_GAP_S", "MIN_IMU_RATE_HZ", "AutopilotAttitude", "ImuStream", "ReplayRefused", "TimePlace",
            "imu_stream", "time_place"]
 
-#: The slowest IMU the filter propagates on: it holds each gyro sample over its step, so at
-#: this rate a coordinated turn's roll-in (about a second) is still a score of samples, and the
-#: rate's Nyquist frequency (10 Hz) is above an airframe's attitude bandwidth. Telemetry logs
-#: thinned to a few hertz fall far below it.
+#: The slowest IMU the filter propagates on. From 20 Hz up a replay is as accurate and as
+#: consistent as at 400 Hz; at 5 Hz the roll error triples and the sigma no longer covers the
+#: heading error (sims/replay_imu_rate.py, docs/replay.md). Telemetry logs thinned to a few hertz
+#: fall below it.
 MIN_IMU_RATE_HZ = 20.0
 #: The longest gap in the IMU stream replayed through (s); a longer one is an IMU that stopped.
 MAX_IMU_GAP_S = 0.5

@@ -48,8 +48,10 @@ OBSERVATION_MODES = ("model", "render")
 DEFAULT_CAMERA_RATE_HZ = {"model": 10.0, "render": 1.0}
 #: Filter rows recorded per second of log (a state and its covariance each).
 RECORD_HZ = 50.0
-#: Gravity updates per second (accelerometer blocks averaged to this rate).
-GRAVITY_RATE_HZ = 50.0
+#: Gravity updates per second: accelerometer blocks averaged to this rate, at least two samples
+#: each for the slowest IMU replayed (:data:`~polnav.replay.context.MIN_IMU_RATE_HZ`): single
+#: samples let the airframe's vibration into the attitude (docs/replay.md).
+GRAVITY_RATE_HZ = 10.0
 _CAMERA_KINDS = ("sun", "roll_pitch", "heading")
 
 
