@@ -44,7 +44,7 @@ def result_table(r: ReplayResult) -> str:
             lines.append(f"  magnetometer {m['source']} (declination {m['declination_deg']:+.2f} deg): heading vs "
                          f"autopilot RMS {_f(m['vs_autopilot_rms_deg'])} deg (median {_f(m['vs_autopilot_median_deg'], '+.2f')}), "
                          f"vs polnav RMS {_f(m.get('vs_polnav_rms_deg'))} deg")
-    lines.append(f"  {_f(r.wall_s)} s wall, {_f(r.realtime_factor, '.0f')}x real time")
+    lines.append(f"  {_f(r.wall_s)} s wall, {_f(r.realtime_factor, '.3g')}x real time")
     return "\n".join(lines)
 
 
