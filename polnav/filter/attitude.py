@@ -24,10 +24,10 @@ import numpy as np
 
 from polnav.checks import array
 from polnav.errors import PolnavError
-from polnav.filter.backend import sensitivity_of
+from polnav.filter.backend import kernels, sensitivity_of
 from polnav.filter.checks import time_s, vec3
 from polnav.filter.config import FilterConfig
-from polnav.filter.delay import DelayBuffer, next_gyro, replay
+from polnav.filter.delay import DelayBuffer, next_gyro, replay, split_run
 from polnav.filter.ekf import ErrorStateEKF
 from polnav.filter.gating import Gating, new_health
 from polnav.filter.gravity import GravityAverager
@@ -221,6 +221,56 @@ class AttitudeFilter(GravityFusion):
             be = self._be
             self.history.record_state(t, be.q, be.b, be.P, be.c)
 
+    def predict_block(self, t, gyro_rad_s) -> None:
+        """:meth:`predict` for each sample of a run, ``gyro_rad_s`` (k, 3) rad/s at the times
+        ``t`` (k,) s, the counters and history rows the same; after the start and with increasing
+        times, in one compiled loop (:mod:`polnav.filter.propagation`) that agrees with
+        :meth:`predict` to rounding (docs/filter.md)."""
+        ts = np.ascontiguousarray(array(t, "t"))
+        ws = np.ascontiguousarray(array(gyro_rad_s, "gyro_rad_s"))
+        k = ts.size
+        if ts.shape != (k,) or ws.shape != (k, 3):
+            raise PolnavError(f"predict_block needs t (k,) and gyro_rad_s (k, 3), got shapes {ts.shape} and {ws.shape}")
+        if k == 0:
+            return
+        status = kernels().check_run(ts, ws, MAX_RATE_RAD_S)
+        if status == -1:
+            raise PolnavError(f"gyro_rad_s reaches {float(np.abs(ws).max()):.3g} rad/s, beyond {MAX_RATE_RAD_S:g} "
+                              "(or is not a number): not body rates")
+        if status == -2:
+            raise PolnavError("t must be finite")
+        if status == 1 or not self.initialized:
+            for tk, wk in zip(ts.tolist(), ws):  # before the start, or times that do not increase
+                self.predict(wk, tk)
+            return
+        i = 0  # the first sample after a start without a time, and those not after now
+        while i < k and (self._t is None or ts[i] <= self._t):
+            self.predict(ws[i], float(ts[i]))
+            i += 1
+        if i == k:
+            return
+        ts, ws = ts[i:], ws[i:]
+        every = self.history_every
+        first = every - 1 - self._n_predict % every if every > 0 else ts.size
+        rows_x, rows_P = self._propagate_block(ts, ws, first, every)
+        self._health["predicts"] += ts.size
+        self._n_predict += ts.size
+        if rows_x.shape[0]:
+            self.history.record_states(ts[first::every].copy(), rows_x, rows_P)
+
+    def _propagate_block(self, ts: np.ndarray, ws: np.ndarray, first: int = 0,
+                         every: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Propagate through the samples ``ws`` at ``ts`` (increasing, after now) as one event;
+        returns the rows of the states after the samples ``first, first + every, ...``."""
+        grav = self._grav
+        rot, rows_x, rows_P = self._be.predict_block(self._t, ts, ws, grav.rot, first, every)
+        if grav.state is not None:
+            grav.rot = rot
+        self._t = float(ts[-1])
+        self._last_gyro = ws[-1]
+        self._push_event(self._t, ("gyros", ts, ws))
+        return rows_x, rows_P
+
     def _propagate(self, w: np.ndarray, t: float) -> None:
         dq = self._be.predict(w, t - self._t)
         grav = self._grav
@@ -323,14 +373,17 @@ class AttitudeFilter(GravityFusion):
         # the gyro sample that covers (t0, t1] is the next one (at t0 itself the snapshot's own
         # sample stays the latest rate)
         self._last_gyro = gyro
-        if t > t0 + 1e-9:
-            self._last_gyro = nxt = next_gyro(later, gyro)
+        head = split_run(later, t)  # a run of samples that ends after t: on through those before it
+        if head is not None:
+            self._propagate_block(*head)
+        if t > self._t + 1e-9:
+            self._last_gyro = nxt = next_gyro(later, self._last_gyro)
             self._propagate(nxt, t)
         self._health["delayed"] += 1
         accepted = action()
         self._replaying = True
         try:
-            replay(later, self._replay_gyro, self._acc_step, self._gravity_block_step,
+            replay(later, self._replay_gyro, self._replay_gyros, self._acc_step, self._gravity_block_step,
                    lambda kind, model: self._fuse_now(kind, model, replay=True))
         finally:
             self._replaying = False
@@ -339,6 +392,11 @@ class AttitudeFilter(GravityFusion):
     def _replay_gyro(self, w, te: float) -> None:
         if te > self._t + 1e-12:
             self._propagate(w, te)
+
+    def _replay_gyros(self, ts: np.ndarray, ws: np.ndarray) -> None:
+        j = int(np.searchsorted(ts, self._t + 1e-12, side="right"))  # (the first covers the rest of its step)
+        if j < ts.size:
+            self._propagate_block(ts[j:], ws[j:])
 
     def _fuse_now(self, kind: str, model, replay: bool = False, record: bool = True) -> bool:
         be = self._be

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from polnav.filter.quaternion import exp_s, mul_s, normalize_s
+from polnav.filter.quaternion import euler_zyx_s, exp_s, mul_s, normalize_s
 
-__all__ = ["NominalState", "corrected_rate_s", "inv_small", "sensitivity_of"]
+__all__ = ["NominalState", "corrected_rate_s", "inv_small", "kernels", "sensitivity_of"]
 
 #: the gyro correction of an ideal gyro (``C = 0``)
 C_ZERO = (0.0,) * 9
@@ -24,6 +24,20 @@ C_ZERO = (0.0,) * 9
 _ZERO_ERRORS = {n: np.zeros(n) for n in (6, 15)}
 for _z in _ZERO_ERRORS.values():
     _z.flags.writeable = False
+
+
+_KERNELS = None
+
+
+def kernels():
+    """:mod:`polnav.filter.propagation` (the compiled propagation), imported on first use: numba
+    takes as long to import as the rest of the filter."""
+    global _KERNELS
+    if _KERNELS is None:
+        import polnav.filter.propagation as propagation
+
+        _KERNELS = propagation
+    return _KERNELS
 
 
 def corrected_rate_s(omega, b, c) -> tuple[float, float, float]:
@@ -81,6 +95,34 @@ class NominalState:
     @property
     def P(self) -> np.ndarray:
         return self.kf.P
+
+    def noise_terms(self) -> np.ndarray:
+        """``[gyro_noise^2, gyro_bias_walk^2, gyro_scale_sigma, Q_CC per second]``: the process
+        noise as the compiled propagation (:mod:`polnav.filter.propagation`) takes it."""
+        nz = self.noise
+        return np.array((nz.gyro_noise * nz.gyro_noise, nz.gyro_bias_walk * nz.gyro_bias_walk, nz.gyro_scale_sigma,
+                         nz.sensitivity_walk_q))
+
+    def vector(self, rot) -> np.ndarray:
+        """``[q, b, c, rot, w]`` (23,), the state as the compiled propagation takes it, with the
+        quaternion ``rot`` to multiply the steps into (:mod:`polnav.filter.propagation`)."""
+        return np.array((*self.q, *self.b.tolist(), *self.c, *rot, *self.w))
+
+    def set_vector(self, x: np.ndarray, P: np.ndarray) -> tuple:
+        """The state after a compiled propagation (``x`` as :meth:`vector` gives it, ``P``);
+        returns its ``rot``."""
+        v = x.tolist()
+        self.q = tuple(v[:4])
+        self.b = x[4:7]
+        if self.n == 15:
+            self.c = tuple(v[7:16])
+        self.kf.P = P
+        self.w = tuple(v[20:])
+        return tuple(v[16:20])
+
+    def row(self) -> np.ndarray:
+        """``[q, b, c, roll, pitch, yaw]`` (19,), a row as the compiled propagation records it."""
+        return np.array((*self.q, *self.b.tolist(), *self.c, *euler_zyx_s(self.q)))
 
     def reset(self, q, b, P, c=None) -> None:
         self.q = normalize_s(tuple(float(v) for v in q))

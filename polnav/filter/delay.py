@@ -2,6 +2,7 @@
 that an observation stamped in the past is fused at its own time and the later events replayed.
 
 An event is ``None`` (a start or reset), ``("gyro", w)`` (a propagation to its time),
+``("gyros", ts, ws)`` (a run of propagations, to the times ``ts`` with the samples ``ws``),
 ``("acc", a, V)`` (an inertial-mode accelerometer sample, airspeed ``V`` or ``None``),
 ``("gacc", a, V, base)`` (a block-mode sample with an airspeed) or ``("obs", kind, model)``.
 Each entry is ``(t, event, backend state, latest gyro sample, gravity average, its rotation)``.
@@ -12,7 +13,9 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 
-__all__ = ["DelayBuffer", "next_gyro", "replay"]
+import numpy as np
+
+__all__ = ["DelayBuffer", "next_gyro", "replay", "split_run"]
 
 
 class DelayBuffer:
@@ -52,18 +55,41 @@ class DelayBuffer:
 
 def next_gyro(later: list, default):
     """The gyro sample of the first propagation among ``later`` (``default`` if none)."""
-    return next((e[1][1] for e in later if e[1] is not None and e[1][0] == "gyro"), default)
+    for e in later:
+        ev = e[1]
+        if ev is not None and ev[0] == "gyro":
+            return ev[1]
+        if ev is not None and ev[0] == "gyros":
+            return ev[2][0]
+    return default
 
 
-def replay(later: list, gyro: Callable, acc: Callable, block_gravity: Callable, obs: Callable) -> None:
-    """Run the events ``later`` again, oldest first: ``gyro(w, t)``, ``acc(a, V)``,
-    ``block_gravity(a, V, base)``, ``obs(kind, model)`` (each records its event anew)."""
+def split_run(later: list, t: float):
+    """The samples ``(ts, ws)`` at or before ``t`` (within 1 ns) of the run of propagations that
+    ``later`` (from :meth:`DelayBuffer.rewind`) starts with, removed from it; ``None`` if none."""
+    if not later or later[0][1] is None or later[0][1][0] != "gyros":
+        return None
+    te, (_, ts, ws), *rest = later[0]
+    j = int(np.searchsorted(ts, t + 1e-9, side="right"))  # < ts.size: the run ends after t
+    if j == 0:
+        return None
+    later[0] = (te, ("gyros", ts[j:], ws[j:]), *rest)
+    return ts[:j], ws[:j]
+
+
+def replay(later: list, gyro: Callable, gyros: Callable, acc: Callable, block_gravity: Callable,
+           obs: Callable) -> None:
+    """Run the events ``later`` again, oldest first: ``gyro(w, t)``, ``gyros(ts, ws)``,
+    ``acc(a, V)``, ``block_gravity(a, V, base)``, ``obs(kind, model)`` (each records its event
+    anew)."""
     for te, ev, *_ in later:
         if ev is None:
             continue
         tag = ev[0]
         if tag == "gyro":
             gyro(ev[1], te)
+        elif tag == "gyros":
+            gyros(ev[1], ev[2])
         elif tag == "acc":
             acc(ev[1], ev[2])
         elif tag == "gacc":

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from polnav.filter.backend import NominalState, inv_small
+from polnav.filter.backend import NominalState, inv_small, kernels
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import exp_s, inverse_matrix_s, mul_s, normalize_s
 
@@ -73,6 +73,7 @@ class ErrorStateEKF(NominalState):
         self._H = {d: np.zeros((d, n)) for d in (1, 2, 3)}
         self._H2_flat = self._H[2].reshape(-1)  # a view
         self._H2_att = _flat(n, [(i, j) for i in range(2) for j in range(3)])
+        self._noise = self.noise_terms()
 
     # -- propagation ------------------------------------------------------------------------
     def predict(self, omega, dt: float):
@@ -110,6 +111,18 @@ class ErrorStateEKF(NominalState):
         # filterpy: x = F x (zero), P = F P F.T + Q
         kf.predict()
         return dq
+
+    def predict_block(self, t0: float, ts: np.ndarray, ws: np.ndarray, rot: tuple, first: int,
+                      every: int) -> tuple[tuple, np.ndarray, np.ndarray]:
+        """:meth:`predict` from ``t0`` over the samples ``ws`` (k, 3) at the times ``ts`` (k,),
+        compiled (:func:`polnav.filter.propagation.ekf_run`). Returns ``rot`` times every step's
+        rotation and the rows of the states after the samples ``first, first + every, ...``
+        (none with ``every = 0``) as the kernel records them."""
+        x, P = self.vector(rot), self.kf.P.copy()
+        kern = kernels()
+        rows_x, rows_P = kern.rows_for(ts.size, first, every, self.n)
+        kern.ekf_run(x, P, t0, ts, ws, self._noise, first, every, rows_x, rows_P)
+        return self.set_vector(x, P), rows_x, rows_P
 
     # -- update -----------------------------------------------------------------------------
     def update(self, model, R=None):

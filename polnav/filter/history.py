@@ -18,8 +18,6 @@ Replays of delayed observations do not rewrite rows already recorded.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from polnav.filter.backend import sensitivity_of
@@ -27,35 +25,54 @@ from polnav.filter.quaternion import euler_zyx_s
 
 __all__ = ["FilterHistory"]
 
-_NAN3 = (math.nan, math.nan, math.nan)
-
 
 class FilterHistory:
     """Rows appended by :class:`polnav.filter.AttitudeFilter`; read them with :meth:`to_arrays`
-    or the attributes of the same names (arrays, built on first access after a change)."""
+    or the attributes of the same names (arrays, built on first access after a change).
+
+    The state rows are kept as chunks ``(t (m,), x (m, 19), P (m, n, n))``, ``x = [q, b, c,
+    roll, pitch, yaw]`` (rad; ``c`` the gyro correction ``C``), the layout the compiled
+    propagation records (:mod:`polnav.filter.propagation`); single rows gather in lists until
+    a chunk or the export."""
 
     STATE_KEYS = ("t", "q_nb", "euler_deg", "gyro_bias", "gyro_sensitivity", "P")
     INNOV_KEYS = ("innov_t", "innov_kind", "innov", "innov_var", "nis", "test_ratio", "accepted")
 
     def __init__(self) -> None:
-        self._rows: dict[str, list] = {k: [] for k in self.STATE_KEYS + self.INNOV_KEYS}
+        self._chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._t: list[float] = []
+        self._x: list[tuple] = []
+        self._P: list[np.ndarray] = []
+        self._n = 0
+        self._rows: dict[str, list] = {k: [] for k in self.INNOV_KEYS}
         self._cache: dict[str, np.ndarray] | None = None
         #: the filter's health counters at the end of the run (set by :meth:`polnav.pipeline.Pipeline.run`)
         self.health: dict = {}
 
     def __len__(self) -> int:
-        return len(self._rows["t"])
+        return self._n
 
     def record_state(self, t: float, q, b, P, c=(0.0,) * 9) -> None:
         """A state row; ``c``: the gyro correction ``C`` (row-major 9-tuple)."""
-        r = self._rows
-        r["t"].append(t)
-        r["q_nb"].append(tuple(q))
-        r["euler_deg"].append(tuple(math.degrees(a) for a in euler_zyx_s(q)))
-        r["gyro_bias"].append(tuple(b))
-        r["gyro_sensitivity"].append(c)
-        r["P"].append(np.array(P, copy=True))
+        self._t.append(t)
+        self._x.append((*q, *tuple(b), *c, *euler_zyx_s(q)))
+        self._P.append(np.array(P, copy=True))
+        self._n += 1
         self._cache = None
+
+    def record_states(self, t: np.ndarray, x: np.ndarray, P: np.ndarray) -> None:
+        """State rows as the compiled propagation records them: times ``t`` (m,), ``x`` (m, 19)
+        and ``P`` (m, n, n) (kept, not copied)."""
+        self._flush()
+        self._chunks.append((t, x, P))
+        self._n += t.size
+        self._cache = None
+
+    def _flush(self) -> None:
+        """The single rows as a chunk."""
+        if self._t:
+            self._chunks.append((np.array(self._t), np.array(self._x), np.array(self._P)))
+            self._t, self._x, self._P = [], [], []
 
     def record_innovation(self, t: float, kind: str, y, S, nis: float, test_ratio: float, accepted: bool) -> None:
         r = self._rows
@@ -77,21 +94,25 @@ class FilterHistory:
     def to_arrays(self) -> dict[str, np.ndarray]:
         """All columns as numpy arrays (``innov_kind`` as a string array)."""
         if self._cache is None:
+            self._flush()
+            if self._chunks:
+                t, x, P = (np.concatenate(c) for c in zip(*self._chunks))
+                self._chunks = [(t, x, P)]
+                out = {"t": t, "q_nb": x[:, :4], "euler_deg": np.degrees(x[:, 16:]), "gyro_bias": x[:, 4:7],
+                       "gyro_sensitivity": sensitivity_of(x[:, 7:16]), "P": P}
+            else:
+                out = {"t": np.zeros(0), "q_nb": np.zeros((0, 4)), "euler_deg": np.zeros((0, 3)),
+                       "gyro_bias": np.zeros((0, 3)), "gyro_sensitivity": np.zeros((0, 3, 3)), "P": np.zeros((0, 6, 6))}
             r = self._rows
-            shapes = {"q_nb": (0, 4), "euler_deg": (0, 3), "gyro_bias": (0, 3), "gyro_sensitivity": (0, 3, 3),
-                      "P": (0, 6, 6), "innov": (0, 3), "innov_var": (0, 3)}
-            out = {}
             for k, v in r.items():
-                if k == "gyro_sensitivity" and v:  # the rows hold C
-                    out[k] = sensitivity_of(v)
-                elif k == "innov_kind":
+                if k == "innov_kind":
                     out[k] = np.array(v, dtype=str)
                 elif k == "accepted":
                     out[k] = np.array(v, dtype=bool)
                 elif v:
                     out[k] = np.array(v, dtype=np.float64)
                 else:
-                    out[k] = np.zeros(shapes.get(k, (0,)))
+                    out[k] = np.zeros((0, 3) if k in ("innov", "innov_var") else (0,))
             self._cache = out
         return dict(self._cache)
 

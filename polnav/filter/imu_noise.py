@@ -47,7 +47,7 @@ from polnav.errors import PolnavError
 from polnav.geometry import STANDARD_GRAVITY_M_S2 as G0
 from polnav.imu import IMU_DATASHEETS, ImuDatasheet, imu_datasheet
 
-__all__ = ["DEFAULT_IMU", "IMU_PRESETS", "ImuNoise"]
+__all__ = ["DEFAULT_IMU", "IMU_PRESETS", "ImuNoise", "q_diagonals"]
 
 DEG = math.pi / 180.0
 #: Correlation time (s) over which a sensitivity error is taken to act (about the time between
@@ -56,6 +56,14 @@ SCALE_TAU_S = 1.0
 #: Time (s) in which the estimated sensitivity's random walk reaches its prior sigma (a
 #: temperature drift over minutes).
 SENSITIVITY_WALK_S = 600.0
+
+
+def q_diagonals(g2: float, b2: float, sw: float, dt: float) -> tuple[float, float, float]:
+    """``(Q_tt, Q_tb, Q_bb)``, the diagonals of the discrete process noise of ``[dtheta, dbias]``
+    over ``dt`` (the module docstring): ``g2``, ``b2`` the squared gyro noise and bias-walk
+    densities, ``sw`` the sensitivity's rate noise ``gyro_scale_sigma |w|`` (0 when it is a state).
+    Plain float arithmetic, also compiled into :mod:`polnav.filter.propagation`."""
+    return g2 * dt + b2 * dt * dt * dt / 3.0 + sw * sw * dt * SCALE_TAU_S, -0.5 * b2 * dt * dt, b2 * dt
 
 
 @dataclass(frozen=True)
@@ -133,6 +141,11 @@ class ImuNoise:
         ignored)."""
         return IMU_PRESETS[imu_datasheet(name).key]
 
+    @property
+    def sensitivity_walk_q(self) -> float:
+        """``Q_CC`` per second: ``gyro_scale_sigma^2 / SENSITIVITY_WALK_S`` (1/s)."""
+        return self.gyro_scale_sigma * self.gyro_scale_sigma / SENSITIVITY_WALK_S
+
     def discrete_q(self, dt: float, out: NDArray[np.float64] | None = None,
                    rate_rad_s: float = 0.0) -> NDArray[np.float64]:
         """Discrete process noise of ``[dtheta, dbias]`` (6x6) over ``dt`` seconds at the turn rate
@@ -141,19 +154,15 @@ class ImuNoise:
         allocation; entries not named above are left as they are)."""
         if out is None:
             out = np.zeros((6, 6))
-        g2 = self.gyro_noise * self.gyro_noise
-        b2 = self.gyro_bias_walk * self.gyro_bias_walk
-        sw = self.gyro_scale_sigma * rate_rad_s
-        qtt = g2 * dt + b2 * dt * dt * dt / 3.0 + sw * sw * dt * SCALE_TAU_S
-        qtb = -0.5 * b2 * dt * dt
-        qbb = b2 * dt
+        qtt, qtb, qbb = q_diagonals(self.gyro_noise * self.gyro_noise, self.gyro_bias_walk * self.gyro_bias_walk,
+                                    self.gyro_scale_sigma * rate_rad_s, dt)
         for i in range(3):
             out[i, i] = qtt
             out[i, i + 3] = qtb
             out[i + 3, i] = qtb
             out[i + 3, i + 3] = qbb
         if len(out) == 15:
-            qcc = self.gyro_scale_sigma * self.gyro_scale_sigma / SENSITIVITY_WALK_S * dt
+            qcc = self.sensitivity_walk_q * dt
             for i in range(6, 15):
                 out[i, i] = qcc
         return out

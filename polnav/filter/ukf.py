@@ -36,7 +36,7 @@ import math
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from polnav.filter.backend import NominalState, corrected_rate_s, inv_small
+from polnav.filter.backend import NominalState, corrected_rate_s, inv_small, kernels
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import conjugate_s, exp_s, mul_s, normalize_s
 
@@ -258,6 +258,8 @@ class UsqueUKF(NominalState):
         self._Q = np.zeros((n, n))
         self._u = np.zeros(3)
         self._dq_conj = (1.0, 0.0, 0.0, 0.0)
+        self._noise = self.noise_terms()
+        self._lam_n = alpha**2 * (n + kappa)  # lambda + n: the sigma points' scale of P
 
     # -- propagation ------------------------------------------------------------------------
     def _fx(self, sig, dt):
@@ -285,6 +287,30 @@ class UsqueUKF(NominalState):
         self.q = normalize_s(mul_s(self.q, dq))
         self._inject()
         return dq
+
+    def predict_block(self, t0: float, ts: np.ndarray, ws: np.ndarray, rot: tuple, first: int,
+                      every: int) -> tuple[tuple, np.ndarray, np.ndarray]:
+        """:meth:`predict` from ``t0`` over the samples ``ws`` (k, 3) at the times ``ts`` (k,),
+        compiled (:func:`polnav.filter.propagation.ukf_run`); from a covariance it cannot factor
+        on, sample by sample here (:func:`robust_sqrt`). Returns ``rot`` times every step's
+        rotation and the rows of the states after the samples ``first, first + every, ...``
+        (none with ``every = 0``) as the kernel records them."""
+        pts = self.points
+        x, P = self.vector(rot), self.kf.P.copy()
+        kern = kernels()
+        rows_x, rows_P = kern.rows_for(ts.size, first, every, self.n)
+        done, r = kern.ukf_run(x, P, t0, ts, ws, self._noise, first, every, rows_x, rows_P, pts.Wm, pts.Wc,
+                               self._lam_n)
+        rot = self.set_vector(x, P)
+        if done == ts.size:
+            return rot, rows_x, rows_P
+        n = self.n
+        rows = list(zip(rows_x[:r], rows_P[:r]))
+        for s in range(done, ts.size):
+            rot = mul_s(rot, self.predict(ws[s], float(ts[s]) - (t0 if s == 0 else float(ts[s - 1]))))
+            if every > 0 and s >= first and (s - first) % every == 0:
+                rows.append((self.row(), self.kf.P))
+        return rot, np.array([x for x, _ in rows]).reshape(-1, 19), np.array([P for _, P in rows]).reshape(-1, n, n)
 
     # -- update -----------------------------------------------------------------------------
     def update(self, model, R=None):

@@ -1,0 +1,297 @@
+"""The propagation of a run of gyro samples in one compiled call (numba): the EKF's and the
+UKF's predict (:mod:`polnav.filter.ekf`, :mod:`polnav.filter.ukf`, whose docstrings give the
+equations), sample after sample with the same arithmetic, the covariance by the same formulas
+in another summation order (docs/filter.md: the two paths agree to rounding).
+
+Both kernels propagate the state ``x = [q (4), b (3), c (9), rot (4), w (3)]`` (written in
+place: the nominal state, a quaternion ``rot`` that every step's rotation ``Exp(w dt)`` is
+multiplied into, the corrected rate ``w`` of the last step) and its covariance ``P`` (in place
+too) from ``t0`` through the samples ``ts`` (k,) after ``t0`` and ``ws`` (k, 3), with
+the noise ``[gyro_noise^2, gyro_bias_walk^2, gyro_scale_sigma, Q_CC per second]``. They record
+the states after the samples ``first, first + every, ...`` into ``rows_x`` (m, 19) ``[q, b, c,
+roll, pitch, yaw]`` (rad, :func:`~polnav.filter.quaternion.euler_zyx_s`) and ``rows_P``
+(m, n, n), and return the number of samples propagated and of rows recorded: all of them but
+for the UKF, which stops before a sample whose covariance it cannot factor.
+
+Compiled on first use and cached by numba beside this file. numba's cache sees changes to this
+file only, not to the functions compiled from others (:data:`COMPILED_FROM`):
+:data:`DEPENDENCIES` is the digest of their source (a test checks it), so that a change there
+changes this file and renews the cache.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from polnav.filter.imu_noise import q_diagonals
+from polnav.filter.quaternion import conjugate_s, euler_zyx_s, exp_s, inverse_matrix_s, log_s, mul_s, normalize_s
+
+__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "rows_for", "ukf_run"]
+
+#: sha256 of the source of the functions below compiled from other modules, in their order
+DEPENDENCIES = "ae47c7d3cedeb1f041e32b80f61863511a6a757640797a31a6dc84f0dc66f2ec"
+
+_exp = njit(exp_s, cache=True)
+_log = njit(log_s, cache=True)
+_mul = njit(mul_s, cache=True)
+_normalize = njit(normalize_s, cache=True)
+_conjugate = njit(conjugate_s, cache=True)
+_inverse_matrix = njit(inverse_matrix_s, cache=True)
+_q_diagonals = njit(q_diagonals, cache=True)
+_euler = njit(euler_zyx_s, cache=True)
+#: what the kernels compile from other modules (:data:`DEPENDENCIES`)
+COMPILED_FROM = (exp_s, log_s, mul_s, normalize_s, conjugate_s, inverse_matrix_s, q_diagonals, euler_zyx_s)
+
+
+@njit(cache=True)
+def check_run(ts, ws, max_rate):
+    """0 for finite times ``ts`` (k,), strictly increasing, and rates ``ws`` (k, 3) within
+    ``max_rate`` per axis; 1 for such times that do not increase; -1 for a rate beyond (or not a
+    number), -2 for a time not finite."""
+    out = 0
+    for s in range(ts.shape[0]):
+        for j in range(3):
+            if not abs(ws[s, j]) < max_rate:
+                return -1
+        if not math.isfinite(ts[s]):
+            return -2
+        if s > 0 and not ts[s] > ts[s - 1]:
+            out = 1
+    return out
+
+
+def rows_for(k: int, first: int, every: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Empty ``rows_x``, ``rows_P`` for the samples ``first, first + every, ...`` of ``k``."""
+    m = 0 if every <= 0 or first >= k else (k - 1 - first) // every + 1
+    return np.empty((m, 19)), np.empty((m, n, n))
+
+
+@njit(cache=True)
+def _record(rows_x, rows_P, r, q, b, c, P):
+    row = rows_x[r]
+    for i in range(4):
+        row[i] = q[i]
+    for i in range(3):
+        row[4 + i] = b[i]
+    for i in range(9):
+        row[7 + i] = c[i]
+    row[16], row[17], row[18] = _euler(q)
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            rows_P[r, i, j] = P[i, j]
+
+
+@njit(cache=True)
+def _add_q(P, qtt, qtb, qbb, qcc):
+    for i in range(3):
+        P[i, i] += qtt
+        P[i, i + 3] += qtb
+        P[i + 3, i] += qtb
+        P[i + 3, i + 3] += qbb
+    for i in range(6, P.shape[0]):
+        P[i, i] += qcc
+
+
+@njit(cache=True)
+def _transition(P, M, A, B):
+    """``P <- Phi P Phi.T`` in place for ``Phi = [[M], [0, I]]`` (``A``, ``B``: work arrays)."""
+    n = P.shape[0]
+    for i in range(3):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += M[i, k] * P[k, j]
+            A[i, j] = acc
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(n):
+                acc += A[i, k] * M[j, k]
+            B[i, j] = acc
+    for i in range(3):
+        for j in range(3, n):
+            P[i, j] = A[i, j]
+            P[j, i] = A[i, j]
+        for j in range(3):
+            P[i, j] = B[i, j]
+
+
+@njit(cache=True)
+def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P):
+    """The EKF's propagation (module docstring): ``P <- Phi P Phi.T + Q`` with ``Phi = [[M],
+    [0, I]]``, ``M`` its attitude rows, as ``P[:3, :3] = M P M.T``, ``P[:3, 3:] = (M P)[:, 3:]``."""
+    n = P.shape[0]
+    k = ts.shape[0]
+    g2, b2, scale, qcc_rate = noise[0], noise[1], noise[2], noise[3]
+    q = (x[0], x[1], x[2], x[3])
+    b = (x[4], x[5], x[6])
+    bx, by, bz = b
+    c = (x[7], x[8], x[9], x[10], x[11], x[12], x[13], x[14], x[15])
+    rot = (x[16], x[17], x[18], x[19])
+    M = np.zeros((3, n))
+    A = np.empty((3, n))
+    B = np.empty((3, 3))
+    t_prev = t0
+    wx = wy = wz = 0.0
+    r = 0
+    for s in range(k):
+        dt = ts[s] - t_prev
+        t_prev = ts[s]
+        ux, uy, uz = (ws[s, 0] - bx) * dt, (ws[s, 1] - by) * dt, (ws[s, 2] - bz) * dt  # u dt
+        if n == 6:
+            vx, vy, vz = ux, uy, uz
+            M[0, 3] = M[1, 4] = M[2, 5] = -dt
+            sw = scale * (math.sqrt(ux * ux + uy * uy + uz * uz) / dt)
+            qcc = 0.0
+        else:  # w dt = (I + C) u dt; the rate error dC u - (I + C) dbias
+            vx = ux + c[0] * ux + c[1] * uy + c[2] * uz
+            vy = uy + c[3] * ux + c[4] * uy + c[5] * uz
+            vz = uz + c[6] * ux + c[7] * uy + c[8] * uz
+            m = -dt
+            for i in range(3):
+                for j in range(3):
+                    M[i, 3 + j] = m * (1.0 + c[3 * i + j]) if i == j else m * c[3 * i + j]
+                M[i, 6 + 3 * i] = ux
+                M[i, 7 + 3 * i] = uy
+                M[i, 8 + 3 * i] = uz
+            sw = 0.0
+            qcc = qcc_rate * dt
+        wx, wy, wz = vx / dt, vy / dt, vz / dt
+        dq = _exp(vx, vy, vz)
+        M[0, 0], M[0, 1], M[0, 2], M[1, 0], M[1, 1], M[1, 2], M[2, 0], M[2, 1], M[2, 2] = _inverse_matrix(dq)
+        q = _normalize(_mul(q, dq))
+        rot = _mul(rot, dq)
+        _transition(P, M, A, B)
+        qtt, qtb, qbb = _q_diagonals(g2, b2, sw, dt)
+        _add_q(P, qtt, qtb, qbb, qcc)
+        if r < rows_x.shape[0] and s == first + r * every:
+            _record(rows_x, rows_P, r, q, b, c, P)
+            r += 1
+    x[0], x[1], x[2], x[3] = q
+    x[16], x[17], x[18], x[19] = rot
+    x[20], x[21], x[22] = wx, wy, wz
+    return k, r
+
+
+@njit(cache=True)
+def _cholesky(a, P, L):
+    """The lower Cholesky factor of ``A = a P`` (its lower triangle) into ``L``; False when ``A``
+    is not positive definite."""
+    n = P.shape[0]
+    for j in range(n):
+        d = a * P[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            v = a * P[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, Wm, Wc, lam_n):
+    """The UKF's propagation (module docstring): Merwe's points ``0, +-col_j(L)`` of ``L L.T =
+    lam_n P`` (``lam_n = alpha^2 (n + kappa)``), the process model of each point, the unscented
+    transform with weights ``Wm``, ``Wc`` and the rotation part of the residuals wrapped, then the
+    mean injected into the nominal state."""
+    n = P.shape[0]
+    npts = 2 * n + 1
+    k = ts.shape[0]
+    g2, b2, scale, qcc_rate = noise[0], noise[1], noise[2], noise[3]
+    q = (x[0], x[1], x[2], x[3])
+    b = x[4:7]  # (views: b and c change in place)
+    c = x[7:16]
+    rot = (x[16], x[17], x[18], x[19])
+    L = np.empty((n, n))
+    sig = np.empty((npts, n))
+    mean = np.empty(n)
+    t_prev = t0
+    r = 0
+    done = k
+    for s in range(k):
+        if not _cholesky(lam_n, P, L):
+            done = s
+            break
+        dt = ts[s] - t_prev
+        t_prev = ts[s]
+        ux, uy, uz = ws[s, 0] - b[0], ws[s, 1] - b[1], ws[s, 2] - b[2]
+        if n == 6:
+            wx, wy, wz = ux, uy, uz
+            sw = scale * math.sqrt(wx * wx + wy * wy + wz * wz)
+            qcc = 0.0
+        else:
+            wx = ux + c[0] * ux + c[1] * uy + c[2] * uz
+            wy = uy + c[3] * ux + c[4] * uy + c[5] * uz
+            wz = uz + c[6] * ux + c[7] * uy + c[8] * uz
+            sw = 0.0
+            qcc = qcc_rate * dt
+        x[20], x[21], x[22] = wx, wy, wz
+        dq = _exp(wx * dt, wy * dt, wz * dt)
+        dq_conj = _conjugate(dq)
+        for i in range(npts):
+            for j in range(n):
+                if i == 0:
+                    sig[i, j] = 0.0
+                elif i <= n:
+                    sig[i, j] = L[j, i - 1]
+                else:
+                    sig[i, j] = -L[j, i - n - 1]
+        for i in range(npts):
+            vx, vy, vz = ux - sig[i, 3], uy - sig[i, 4], uz - sig[i, 5]
+            if n == 15:  # (I + C + dC_i) (u - dbias_i)
+                cx, cy, cz = vx, vy, vz
+                vx = cx + (c[0] + sig[i, 6]) * cx + (c[1] + sig[i, 7]) * cy + (c[2] + sig[i, 8]) * cz
+                vy = cy + (c[3] + sig[i, 9]) * cx + (c[4] + sig[i, 10]) * cy + (c[5] + sig[i, 11]) * cz
+                vz = cz + (c[6] + sig[i, 12]) * cx + (c[7] + sig[i, 13]) * cy + (c[8] + sig[i, 14]) * cz
+            e = _log(_mul(_mul(dq_conj, _exp(sig[i, 0], sig[i, 1], sig[i, 2])), _exp(vx * dt, vy * dt, vz * dt)))
+            sig[i, 0], sig[i, 1], sig[i, 2] = e
+        for j in range(n):
+            acc = 0.0
+            for i in range(npts):
+                acc += Wm[i] * sig[i, j]
+            mean[j] = acc
+        for i in range(npts):
+            for j in range(n):
+                sig[i, j] -= mean[j]
+            th = math.sqrt(sig[i, 0] ** 2 + sig[i, 1] ** 2 + sig[i, 2] ** 2)
+            if th > math.pi:
+                f = 1.0 - 2.0 * math.pi / th
+                sig[i, 0] *= f
+                sig[i, 1] *= f
+                sig[i, 2] *= f
+        for a in range(n):
+            for j in range(a + 1):
+                acc = 0.0
+                for i in range(npts):
+                    acc += Wc[i] * sig[i, a] * sig[i, j]
+                P[a, j] = acc
+                P[j, a] = acc
+        qtt, qtb, qbb = _q_diagonals(g2, b2, sw, dt)
+        _add_q(P, qtt, qtb, qbb, qcc)
+        q = _normalize(_mul(q, dq))
+        rot = _mul(rot, dq)
+        if mean[0] != 0.0 or mean[1] != 0.0 or mean[2] != 0.0:
+            q = _normalize(_mul(q, _exp(mean[0], mean[1], mean[2])))
+        for j in range(3):
+            b[j] += mean[3 + j]
+        if n == 15:
+            for j in range(9):
+                c[j] += mean[6 + j]
+        if r < rows_x.shape[0] and s == first + r * every:
+            _record(rows_x, rows_P, r, q, b, c, P)
+            r += 1
+    x[0], x[1], x[2], x[3] = q
+    x[16], x[17], x[18], x[19] = rot
+    return done, r
