@@ -1,13 +1,18 @@
 """Timed sources into the attitude filter: IMU samples, camera frames and observations, merged by
 time, the same way for a simulated flight, a recorded log and a live link.
 
-A *source* is any iterable of events in arrival order (:func:`imu_samples` over arrays, a list of
-observations, a generator of rendered or recorded frames, a link that yields as messages come):
-the filter cannot tell them apart. The IMU clock drives: every IMU sample is propagated (and its
-accelerometer sample averaged into the gravity update), and a frame or an observation is handled
-once the IMU time reaches its arrival time ``t_arrival``; the filter then fuses it at its own
-exposure time ``t`` (a late observation replays the filter from there). Frames go through the
-compass (:func:`polnav.compass.exposure.observe_exposure`) first.
+A *source* is any iterable of events in arrival order (:func:`imu_samples` or :func:`imu_blocks`
+over arrays, a list of observations, a generator of rendered or recorded frames, a link that
+yields as messages come): the filter cannot tell them apart. The IMU clock drives: every IMU
+sample is propagated (and its accelerometer sample averaged into the gravity update), and a frame
+or an observation is handled once the IMU time reaches its arrival time ``t_arrival``; the filter
+then fuses it at its own exposure time ``t`` (a late observation replays the filter from there).
+Frames go through the compass (:func:`polnav.compass.exposure.observe_exposure`) first.
+
+An :class:`ImuBlock` (a run of samples as arrays, arriving with its last one) is the same to the
+filter as its samples one by one: the runs between the samples after which something happens (a
+gravity update, an arrival) are propagated by :meth:`~polnav.filter.AttitudeFilter.predict_block`,
+which agrees with the per-sample path to rounding (docs/filter.md). :func:`run_filter` is one block.
 """
 
 from __future__ import annotations
@@ -32,9 +37,11 @@ __all__ = [
     "CompassStage",
     "Event",
     "FrameEvent",
+    "ImuBlock",
     "ImuSample",
     "Pipeline",
     "gravity_block",
+    "imu_blocks",
     "imu_samples",
     "merge_sources",
     "run_filter",
@@ -66,7 +73,40 @@ class FrameEvent:
     t_arrival: float
 
 
-Event = ImuSample | FrameEvent | Observation
+@dataclass(frozen=True)
+class ImuBlock:
+    """A run of IMU samples as arrays (checked as :func:`imu_samples` checks them): ``t`` (k,)
+    increasing, ``gyro_rad_s`` (k, 3), ``acc_m_s2`` (k, 3) or None, ``airspeed_m_s`` (k,) or None
+    (a scalar is repeated). It arrives with its last sample."""
+
+    t: NDArray[np.float64]
+    gyro_rad_s: NDArray[np.float64]
+    acc_m_s2: NDArray[np.float64] | None = None
+    airspeed_m_s: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        for name, v in zip(("t", "gyro_rad_s", "acc_m_s2", "airspeed_m_s"),
+                           _check_imu_arrays(self.t, self.gyro_rad_s, self.acc_m_s2, self.airspeed_m_s)):
+            object.__setattr__(self, name, v)
+
+    @property
+    def t_arrival(self) -> float:
+        return float(self.t[-1])
+
+
+Event = ImuSample | ImuBlock | FrameEvent | Observation
+
+
+def imu_blocks(t: ArrayLike, gyro_rad_s: ArrayLike, acc_m_s2: ArrayLike | None = None,
+               airspeed_m_s: ArrayLike | None = None, *, block_size: int = 64) -> Iterator[ImuBlock]:
+    """:func:`imu_samples`' arrays as a source of :class:`ImuBlock` of ``block_size`` samples (the
+    last one shorter); a frame source merged with them is read about a block ahead."""
+    if isinstance(block_size, (bool, np.bool_)) or not isinstance(block_size, (int, np.integer)) or block_size < 1:
+        raise PolnavError(f"block_size must be a whole number >= 1, got {block_size!r}")
+    t, gyro, acc, speed = _check_imu_arrays(t, gyro_rad_s, acc_m_s2, airspeed_m_s)
+    for i in range(0, t.size, int(block_size)):
+        j = i + int(block_size)
+        yield ImuBlock(t[i:j], gyro[i:j], None if acc is None else acc[i:j], None if speed is None else speed[i:j])
 
 
 def imu_samples(t: ArrayLike, gyro_rad_s: ArrayLike, acc_m_s2: ArrayLike | None = None,
@@ -118,7 +158,7 @@ def merge_sources(*sources: Iterable[Event]) -> Iterator[Event]:
     at equal times an IMU sample comes after the frames and observations, which it releases."""
     def keyed(src: Iterable[Event]) -> Iterator[tuple[float, int, Event]]:
         for ev in src:
-            yield (ev.t_arrival, 1 if isinstance(ev, ImuSample) else 0, ev)
+            yield (ev.t_arrival, 1 if isinstance(ev, (ImuSample, ImuBlock)) else 0, ev)
 
     for _, _, ev in heapq.merge(*(keyed(s) for s in sources), key=lambda x: (x[0], x[1])):
         yield ev
@@ -178,6 +218,58 @@ class _GravityBlock:
         th[0] = th[1] = th[2] = 0.0  # only differences within a block count: keep Theta small
         return mean, v
 
+    def add_block(self, t: NDArray, gyro: NDArray, acc: NDArray | None,
+                  speed: NDArray | None) -> tuple[NDArray[np.intp], NDArray, list[float | None]]:
+        """:meth:`add` for each sample of a run (arrays, ``acc`` and ``speed`` one row per sample
+        or None), the same arithmetic in the same order, in array operations: each block's sums
+        as running sums (``cumsum``) from what the previous samples left. Returns the indices of
+        the samples that end a block, the blocks' means (m, 3) and mean airspeeds."""
+        n = t.size
+        inc = np.zeros((n, 3))  # Theta's increments: the previous sample's rate over the interval
+        inc[1:] = gyro[:-1] * (t[1:] - t[:-1])[:, None]
+        if self._last is not None:
+            inc[0] = np.array(self._last[1]) * (t[0] - self._last[0])
+        self._last = (float(t[-1]), gyro[-1].tolist())
+        if acc is None:
+            self._theta = np.cumsum(np.vstack((self._theta, inc)), axis=0)[-1].tolist()
+            return np.zeros(0, dtype=np.intp), np.zeros((0, 3)), []
+        k, m = self.k, self._n
+        pos = m + np.arange(n)  # the samples' places counted from the current block's first
+        groups = (m + n - 1) // k + 1
+        at = pos // k * (k + 1) + pos % k + 1  # their slots in (groups, k + 1): slot 0 the carry
+
+        def running(values, carry):
+            """The running sums within each block, from ``carry`` in the current one."""
+            buf = np.zeros((groups * (k + 1),) + values.shape[1:])
+            buf[0] = carry
+            buf[at] = values
+            return np.cumsum(buf.reshape((groups, k + 1) + values.shape[1:]), axis=1).reshape(buf.shape)[at]
+
+        th = running(inc, self._theta)
+        sa = running(acc, self._sa)
+        sta = running(np.cross(th, acc), self._sta)  # (np.cross: add's products and differences)
+        ends = np.flatnonzero(pos % k == k - 1)
+        means = (sa[ends] - np.cross(th[ends], sa[ends]) + sta[ends]) / k
+        v0 = self._v
+        if speed is not None:
+            sv = running(speed, sum(v0))
+            count = running(np.ones(n), len(v0))
+            speeds = (sv[ends] / count[ends]).tolist()
+        else:
+            speeds = [sum(v0) / len(v0) if v0 and pos[e] < k else None for e in ends.tolist()]
+        last = n - 1
+        if pos[last] % k == k - 1:  # the run ends a block
+            self._reset()
+            self._theta = [0.0, 0.0, 0.0]
+        else:
+            if pos[last] >= k:
+                v0 = []
+            self._n = int(pos[last] % k + 1)
+            self._theta, self._sa, self._sta = th[last].tolist(), sa[last].tolist(), sta[last].tolist()
+            mine = pos // k == pos[last] // k
+            self._v = v0 + (speed[mine].tolist() if speed is not None else [])
+        return ends, means, speeds
+
 
 @dataclass
 class CompassStage:
@@ -222,6 +314,8 @@ class Pipeline:
         its time); a frame or an observation waits for the IMU time to reach its arrival."""
         if isinstance(ev, ImuSample):
             self._imu(ev)
+        elif isinstance(ev, ImuBlock):
+            self._imu_block(ev)
         elif isinstance(ev, (FrameEvent, Observation)):
             if isinstance(ev, FrameEvent) and self.compass is None:
                 raise PolnavError("a frame reached a pipeline without a compass stage")
@@ -236,7 +330,32 @@ class Pipeline:
         g = self._gravity.add(s)
         if g is not None:
             f.update_gravity(g[0], s.t, airspeed_m_s=g[1])
-        while self._pending and self._pending[0][0] <= s.t:
+        self._release(s.t)
+
+    def _imu_block(self, blk: ImuBlock) -> None:
+        """The samples of ``blk`` as :meth:`_imu` one by one would take them: propagated in runs
+        that end where a gravity block ends or a pending event arrives."""
+        f = self.filter
+        t, gyro = blk.t, blk.gyro_rad_s
+        n = t.size
+        ends, means, speeds = self._gravity.add_block(t, gyro, blk.acc_m_s2, blk.airspeed_m_s)
+        arrivals = np.searchsorted(t, [p[0] for p in self._pending], side="left")
+        stops = np.union1d(np.union1d(ends, arrivals[arrivals < n]), [n - 1]).tolist()
+        ends = ends.tolist()
+        g = i = 0
+        for j in stops:
+            f.predict_block(t[i:j + 1], gyro[i:j + 1])
+            if g < len(ends) and ends[g] == j:
+                f.update_gravity(means[g], float(t[j]), airspeed_m_s=speeds[g])
+                g += 1
+            self._release(float(t[j]))
+            i = j + 1
+        self.counts["imu"] += n
+
+    def _release(self, t: float) -> None:
+        """Fuse the frames and observations that have arrived by the IMU time ``t``."""
+        f = self.filter
+        while self._pending and self._pending[0][0] <= t:
             ev = heapq.heappop(self._pending)[2]
             if isinstance(ev, FrameEvent):
                 self.counts["frames"] += 1
@@ -291,4 +410,4 @@ def run_filter(t_imu: ArrayLike, gyro_rad_s: ArrayLike, acc_m_s2: ArrayLike | No
     if q_nb0 is not None:
         f.initialize(q_nb0, t=float(t[0]))
     pipe = Pipeline(f, gravity_every=gravity_block(t, gravity_rate_hz) if acc is not None else 1)
-    return pipe.run(_samples(t, gyro, acc, speed), obs)
+    return pipe.run([ImuBlock(t, gyro, acc, speed)], obs)
