@@ -546,6 +546,8 @@ class StandIn:
                 msgs = []
                 self.bad_data += 1
             with self._lock:
+                if self.peer is None:
+                    self._next_heartbeat = time.monotonic()  # say who it is at once
                 if self.peer is None or msgs:
                     self.peer = addr
                 for m in msgs:

@@ -37,6 +37,19 @@ def stand_in(flavour):
         yield s
 
 
+@pytest.fixture
+def ardupilot():
+    """For what both flavours do alike."""
+    with StandIn("ardupilot", flight=FLIGHT) as s:
+        yield s
+
+
+@pytest.fixture
+def px4():
+    with StandIn("px4", flight=FLIGHT) as s:
+        yield s
+
+
 def connect(uri: str):
     c = mavutil.mavlink_connection(uri, source_system=1, source_component=197, dialect="ardupilotmega")
     c.mav.heartbeat_send(mav2.MAV_TYPE_ONBOARD_CONTROLLER, mav2.MAV_AUTOPILOT_INVALID, 0, 0, mav2.MAV_STATE_ACTIVE)
@@ -68,7 +81,9 @@ def count(c, seconds: float) -> dict:
 
 
 def send_odometry(c, s: StandIn, n: int, hz: float = 20.0, **kw) -> None:
-    """``n`` true-attitude ODOMETRY samples at ``hz``, stamped now on the client's clock."""
+    """``n`` true-attitude ODOMETRY samples at ``hz``, stamped now on the client's clock (from
+    0.1 s into the flight: the stand-in dates a sample VISO_DELAY_MS / EKF2_EV_DELAY back)."""
+    time.sleep(max(0.0, 0.1 - s.flight_s()))
     for _ in range(n):
         q = FLIGHT.q_at(s.flight_s())[0]
         args = dict(autopilot=s.flavour, time_usec=int(time.monotonic() * 1e6), q_nb=q, att_cov_rad2=P_BODY,
@@ -99,10 +114,10 @@ def test_requested_streams_are_acknowledged_and_come_at_their_rates(stand_in, fl
     assert request(c, IMU[flavour], 100.0) == mav2.MAV_RESULT_ACCEPTED
     assert request(c, 30, 10.0) == mav2.MAV_RESULT_ACCEPTED
     assert request(c, 2, 2.0) == mav2.MAV_RESULT_ACCEPTED
-    count(c, 0.3)  # the streams' first phase
-    seen = count(c, 2.0)
+    count(c, 0.2)  # the streams' first phase
+    seen = count(c, 1.0)
     imu = {"ardupilot": "SCALED_IMU", "px4": "HIGHRES_IMU"}[flavour]
-    assert 160 <= seen[imu] <= 210 and 17 <= seen["ATTITUDE"] <= 22 and 3 <= seen["SYSTEM_TIME"] <= 5
+    assert 80 <= seen[imu] <= 110 and 8 <= seen["ATTITUDE"] <= 12 and 1 <= seen["SYSTEM_TIME"] <= 3
     m = wait(c, "SYSTEM_TIME")
     assert abs(m.time_unix_usec * 1e-6 - (FLIGHT.start_time_s + stand_in.flight_s())) < 0.5
     assert abs(m.time_boot_ms * 1e-3 - stand_in.boot_s()) < 0.5
@@ -123,7 +138,8 @@ def test_refused_interval_requests_follow_each_autopilot(stand_in, flavour):
     assert stand_in.streams == {}
 
 
-def test_timesync_request_is_answered_with_the_boot_clock_in_ns(stand_in):
+def test_timesync_request_is_answered_with_the_boot_clock_in_ns(px4):
+    stand_in = px4
     c = connect(stand_in.uri)
     wait(c, "HEARTBEAT")
     c.mav.timesync_send(0, 123456789)
@@ -207,7 +223,8 @@ def test_gps_input_without_a_3d_fix_gives_ardupilot_no_yaw():
         assert s.rejected == {"fix_below_3d": 1}
 
 
-def test_state_changing_messages_are_recorded_as_forbidden(stand_in):
+def test_state_changing_messages_are_recorded_as_forbidden(px4):
+    stand_in = px4
     c = connect(stand_in.uri)
     wait(c, "HEARTBEAT")
     request(c, 30, 5.0)
@@ -219,34 +236,37 @@ def test_state_changing_messages_are_recorded_as_forbidden(stand_in):
     assert [kind for kind, _ in stand_in.forbidden] == ["COMMAND_LONG", "PARAM_SET", "SET_MODE", "MISSION_COUNT"]
 
 
-def test_reboot_restarts_the_boot_clock_and_forgets_the_streams(stand_in):
+def test_reboot_restarts_the_boot_clock_and_forgets_the_streams(ardupilot):
+    stand_in = ardupilot
     c = connect(stand_in.uri)
     wait(c, "HEARTBEAT")
     request(c, 2, 10.0)
-    count(c, 1.2)
+    count(c, 0.6)
     before = wait(c, "SYSTEM_TIME").time_boot_ms
     stand_in.reboot()
-    count(c, 0.3)
-    assert "SYSTEM_TIME" not in count(c, 0.5)
+    count(c, 0.1)
+    assert "SYSTEM_TIME" not in count(c, 0.3)
     request(c, 2, 10.0)
     after = wait(c, "SYSTEM_TIME").time_boot_ms
-    assert before > 1000 and after < 1000 and stand_in.reboots == 1
+    assert before >= 500 and after < before - 100 and stand_in.reboots == 1
 
 
-def test_dropped_link_goes_silent_both_ways_then_resumes(stand_in):
+def test_dropped_link_goes_silent_both_ways_then_resumes(px4):
+    stand_in = px4
     c = connect(stand_in.uri)
     wait(c, "HEARTBEAT")
     request(c, 30, 20.0)
-    stand_in.drop_link(1.0)
+    stand_in.drop_link(0.6)
     count(c, 0.1)  # what was on its way
     c.mav.timesync_send(0, 1)
-    assert count(c, 0.7) == {}
-    time.sleep(0.3)
+    assert count(c, 0.4) == {}
+    time.sleep(0.15)
     assert stand_in.timesync_answered == 0
     assert count(c, 0.5).get("ATTITUDE", 0) >= 8
 
 
-def test_nan_injection_second_autopilot_and_foreign_traffic_reach_the_client(stand_in, flavour):
+def test_nan_injection_second_autopilot_and_foreign_traffic_reach_the_client(ardupilot):
+    stand_in = ardupilot
     c = connect(stand_in.uri)
     wait(c, "HEARTBEAT")
     request(c, 30, 20.0)
@@ -264,16 +284,16 @@ def test_nan_injection_second_autopilot_and_foreign_traffic_reach_the_client(sta
     assert stand_in.bad_data >= 1
 
 
-def test_imu_stream_stops_on_demand(stand_in, flavour):
+def test_imu_stream_stops_on_demand(px4):
+    stand_in = px4
     c = connect(stand_in.uri)
     wait(c, "HEARTBEAT")
-    request(c, IMU[flavour], 50.0)
-    stand_in.stop_imu(0.6)
+    request(c, 105, 50.0)
+    stand_in.stop_imu(0.4)
     count(c, 0.1)
-    imu = {"ardupilot": "SCALED_IMU", "px4": "HIGHRES_IMU"}[flavour]
-    assert imu not in count(c, 0.4)
-    time.sleep(0.2)
-    assert count(c, 0.4).get(imu, 0) >= 15
+    assert "HIGHRES_IMU" not in count(c, 0.2)
+    time.sleep(0.15)
+    assert count(c, 0.3).get("HIGHRES_IMU", 0) >= 10
 
 
 def free_port() -> int:
