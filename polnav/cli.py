@@ -217,6 +217,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dask", metavar="ADDRESS", help="run the replays on a Dask distributed scheduler "
                    "(e.g. tcp://10.0.0.5:8786; pip install 'polnav[fleet]')")
 
+    p = sub.add_parser("companion", help="the live pipeline on a companion computer: a heading to ArduPilot or PX4 "
+                       "over MAVLink",
+                       description="Run on the companion computer beside the autopilot. It waits for the autopilot's "
+                       "HEARTBEAT on --mavlink (ArduPilot or PX4, recognized from it), then speaks as its onboard "
+                       "controller (component 197): asks for its IMU, attitude, position and time streams, keeps "
+                       "its clock in TIMESYNC, runs the compass on each camera exposure in a worker beside the "
+                       "IMU loop, fuses each fix at its exposure time in the attitude filter and sends the attitude "
+                       "with its covariance in the form that autopilot fuses (ODOMETRY; or GPS_INPUT's yaw). "
+                       "Without a fix nothing is sent and the autopilot keeps its own heading. It never arms, "
+                       "changes mode, uploads a mission or sets a parameter: --print-params lists the ones to set "
+                       "by hand. A health line goes to stderr once a second, STATUSTEXT to the ground station on "
+                       "each change; the link lost, the autopilot rebooting, a stalled camera or bad traffic are "
+                       "said and survived. At the end (--duration, Ctrl-C or SIGTERM) one JSON summary on stdout.",
+                       epilog="exit codes: 0 it ran and sent headings (or printed the parameters); 1 it ran but "
+                       "never sent one (no autopilot, no fix); 2 a bad argument, camera file, source or link; "
+                       "130 stopped by Ctrl-C or SIGTERM, after its summary")
+    p.add_argument("--mavlink", metavar="URI", help="the link as pymavlink takes it: udpin:0.0.0.0:14550, "
+                   "udpout:HOST:PORT, tcp:HOST:PORT, or a serial device /dev/ttyACM0,921600 (MAVLink 2)")
+    p.add_argument("--camera", metavar="CAMERA.json", help="camera file (default: built-in fisheye DoFP, 1224x1024)")
+    p.add_argument("--source", default="sim", metavar="SOURCE",
+                   help="sim: render the sky along the attitude and at the time and place the autopilot reports "
+                   "(a bench test, no camera); frames:DIR: recorded frames named by exposure microseconds, "
+                   "played at their rate; video:PATH_OR_INDEX: a video file or a UVC/V4L2 camera through "
+                   "OpenCV (default sim)")
+    p.add_argument("--camera-rate", type=_number(0.0, 1000.0, lo_open=True), default=None, metavar="HZ",
+                   help="exposures per second at most (default 10 for sim, the video's own rate otherwise)")
+    p.add_argument("--filter", choices=("ekf", "ukf"), default="ekf", help="attitude filter (default ekf)")
+    p.add_argument("--send", choices=("odometry", "gps-input"), default="odometry",
+                   help="ODOMETRY (ArduPilot: LOCAL_FRD/BODY_FRD; PX4: LOCAL_NED, VISION), or the heading in "
+                   "GPS_INPUT's yaw (default odometry)")
+    p.add_argument("--rerun", metavar="spawn|FILE.rrd", help="show the live AoP/DoP images, the sun, the attitude "
+                   "and the link's health in a spawned Rerun viewer, or record them to FILE.rrd")
+    p.add_argument("--duration", type=_number(0.0, 1e9, lo_open=True), default=None, metavar="S",
+                   help="stop after S seconds (default: run until Ctrl-C or SIGTERM)")
+    p.add_argument("--print-params", action="store_true",
+                   help="print the ArduPilot and PX4 parameters to set for --send, and exit")
+
     p = sub.add_parser("bench", help="measure speed on this computer: sun, rendering, Stokes, compass, filter step",
                        description="Quick benchmarks of what runs on a companion computer (about a minute). The long "
                                    "accuracy benchmarks (BROAD, the flight Monte Carlo, the compass and mirror "
@@ -358,6 +395,30 @@ def _write_outputs(res, args: argparse.Namespace) -> None:
         write_replay(rrd if len(args.logs) == 1 else rrd.with_name(f"{rrd.stem}_{stem}.rrd"), res)
 
 
+def _cmd_companion(args: argparse.Namespace) -> int:
+    from polnav.companion import Companion, CompanionOptions
+    from polnav.companion.runtime import STATE_AGE_MS
+    from polnav.mavlink import required_params
+
+    if args.print_params:
+        for autopilot, name in (("ardupilot", "ArduPilot"), ("px4", "PX4")):
+            print(f"{name} (--send {args.send}):")
+            for prm in required_params(autopilot, camera_delay_ms=STATE_AGE_MS, send=args.send):
+                print(f"  {prm.name} = {prm.value:g}    # {prm.why}")
+        return EXIT_OK
+    if args.mavlink is None:
+        raise PolnavError("--mavlink URI is needed, e.g. --mavlink udpin:0.0.0.0:14550")
+    opts = CompanionOptions(mavlink=args.mavlink, camera_path=args.camera, source=args.source,
+                            camera_rate_hz=args.camera_rate, kind=args.filter, send=args.send, rerun=args.rerun,
+                            duration_s=args.duration)
+    summary = Companion(opts).run()
+    print(json.dumps(summary), flush=True)
+    if summary["interrupted"]:
+        print("polnav companion: stopped; the summary above says what it did", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK if summary["counts"]["sent"] else EXIT_SOME_FAILED
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from polnav.bench import BENCH_NAMES, run_benchmarks
 
@@ -366,7 +427,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"sun": _cmd_sun, "render": _cmd_render, "estimate": _cmd_estimate, "demo": _cmd_demo,
-            "replay": _cmd_replay, "bench": _cmd_bench}
+            "replay": _cmd_replay, "bench": _cmd_bench, "companion": _cmd_companion}
 
 
 def _terminate(signum: int, frame: object) -> None:

@@ -6,9 +6,11 @@
 come, does the protocol and hands back the autopilot's data messages with their arrival time on
 the companion's monotonic clock; :attr:`Link.events` says what happened to the link.
 
-* Identity (docs/conventions.md): nothing is sent before an autopilot's HEARTBEAT is heard; then
-  a HEARTBEAT at 1 Hz, ``MAV_TYPE_ONBOARD_CONTROLLER`` (18), ``MAV_AUTOPILOT_INVALID`` (8), as the
-  autopilot's system id and component :data:`COMPONENT_ID` (197, visual-inertial odometry).
+* Identity (docs/conventions.md): a HEARTBEAT at 1 Hz, ``MAV_TYPE_ONBOARD_CONTROLLER`` (18),
+  ``MAV_AUTOPILOT_INVALID`` (8), component :data:`COMPONENT_ID` (197, visual-inertial odometry),
+  as the autopilot's system id once its HEARTBEAT is heard. Before that, on a link that can send
+  first (``udpout``, ``tcp``, serial), as system 1 (both autopilots' default), so that a router
+  waiting for its client (MAVProxy's ``udpin``) learns where to send; nothing else is sent then.
 * The autopilot is the first system whose HEARTBEAT says ArduPilot (``MAV_AUTOPILOT_ARDUPILOTMEGA``,
   3) or PX4 (12); another autopilot system is reported once and ignored, other traffic counted.
 * Streams: ``MAV_CMD_SET_MESSAGE_INTERVAL`` (511) for each of :func:`streams_for`, one at a time
@@ -242,15 +244,15 @@ class Link:
 
     def _tick(self) -> None:
         """Heartbeat, time sync requests, interval requests and the lost-link check, when due."""
-        if self.autopilot is None:
-            return
         now = self.now()
         mav = self._conn.mav
         if now - self._hb_sent >= HEARTBEAT_PERIOD_S:
             self._hb_sent = now
             self.send(mav.heartbeat_encode(_MAV_TYPE_ONBOARD_CONTROLLER, _MAV_AUTOPILOT_INVALID, 0, 0,
                                            _MAV_STATE_ACTIVE))
-        if self.up and now - self._last_hb > self.lost_after_s:
+        if self.autopilot is None:
+            return
+        if self.up and now - self._last_hb > self.lost_after_s and not self._conn_has_data():
             self.state, self._lost_at = "lost", now
             self.counts["lost"] += 1
             self.sync.reset()
@@ -265,6 +267,14 @@ class Link:
             self._ts_sent = now
             self.send(mav.timesync_encode(0, self.sync.request(self._clock())))
         self._interval_request(now)
+
+    def _conn_has_data(self) -> bool:
+        """Whether bytes wait to be read (a HEARTBEAT may be among them: a slow loop is not a lost
+        link)."""
+        try:
+            return bool(self._conn.select(0.0))
+        except (OSError, ValueError):
+            return False
 
     def _interval_request(self, now: float) -> None:
         """The next SET_MESSAGE_INTERVAL, or a retry of the one unanswered."""

@@ -1,0 +1,12 @@
+"""The live companion (``polnav companion``): the autopilot's IMU and a camera through the
+pipeline, a heading back to the autopilot over MAVLink (:mod:`polnav.companion.runtime`), with its
+frame sources (:mod:`~polnav.companion.sources`), the autopilot's reports on the companion clock
+(:mod:`~polnav.companion.telemetry`), the compass worker (:mod:`~polnav.companion.worker`), the
+health and status (:mod:`~polnav.companion.health`) and the live recording
+(:mod:`~polnav.companion.live_view`, imported on its own: it loads Rerun)."""
+
+from polnav.companion.runtime import SEND_KINDS, Companion, CompanionOptions
+from polnav.companion.sources import SOURCE_KINDS, FrameSource, RecordedSource, SimSource, VideoSource, open_source
+
+__all__ = ["SEND_KINDS", "SOURCE_KINDS", "Companion", "CompanionOptions", "FrameSource", "RecordedSource",
+           "SimSource", "VideoSource", "open_source"]
