@@ -226,7 +226,8 @@ class PX4Rules:
     ``EKF2::UpdateExtVisionSample``, ``EstimatorInterface::setExtVisionData``,
     ``Ekf::controlExternalVisionFusion`` and ``Ekf::controlEvYawFusion``); GPS_INPUT has no
     handler. ODOMETRY is stamped with its arrival: PX4's ``Timesync::sync_stamp`` does so until
-    500 TIMESYNC round trips it starts itself have converged, which this stand-in never starts."""
+    the TIMESYNC round trips it starts itself have converged (``CONVERGENCE_WINDOW``, 500 as
+    quoted from ``Timesync.hpp``), which this stand-in never starts."""
 
     EV_MAX_INTERVAL_S = 0.2  # EV_MAX_INTERVAL (EKF common.h)
 

@@ -56,6 +56,13 @@ def connect(uri: str):
     return c
 
 
+def client(s: StandIn):
+    """A client that has heard the stand-in's HEARTBEAT."""
+    c = connect(s.uri)
+    wait(c, "HEARTBEAT")
+    return c
+
+
 def wait(c, kind: str, timeout: float = 3.0, **fields):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -109,8 +116,7 @@ def test_heartbeat_names_the_autopilot(stand_in, flavour):
 
 
 def test_requested_streams_are_acknowledged_and_come_at_their_rates(stand_in, flavour):
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     assert request(c, IMU[flavour], 100.0) == mav2.MAV_RESULT_ACCEPTED
     assert request(c, 30, 10.0) == mav2.MAV_RESULT_ACCEPTED
     assert request(c, 2, 2.0) == mav2.MAV_RESULT_ACCEPTED
@@ -126,8 +132,7 @@ def test_requested_streams_are_acknowledged_and_come_at_their_rates(stand_in, fl
 
 
 def test_refused_interval_requests_follow_each_autopilot(stand_in, flavour):
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     other_imu = IMU["px4" if flavour == "ardupilot" else "ardupilot"]
     refused = mav2.MAV_RESULT_DENIED if flavour == "ardupilot" else mav2.MAV_RESULT_FAILED
     assert request(c, other_imu, 50.0) == refused
@@ -140,16 +145,14 @@ def test_refused_interval_requests_follow_each_autopilot(stand_in, flavour):
 
 def test_timesync_request_is_answered_with_the_boot_clock_in_ns(px4):
     stand_in = px4
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     c.mav.timesync_send(0, 123456789)
     m = wait(c, "TIMESYNC", ts1=123456789)
     assert abs(m.tc1 * 1e-9 - stand_in.boot_s()) < 0.2
 
 
 def test_good_odometry_is_accepted_with_the_sigma_after_the_floor(stand_in, flavour):
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     send_odometry(c, stand_in, 12)
     settle(stand_in, 12)
     if flavour == "ardupilot":
@@ -163,6 +166,24 @@ def test_good_odometry_is_accepted_with_the_sigma_after_the_floor(stand_in, flav
         assert abs(math.remainder(yaw - truth, 2 * math.pi)) < 0.05
     assert stand_in.odometry_sources == {(1, 197): 12}
     assert stand_in.forbidden == []
+
+
+def test_fused_yaw_is_dated_by_the_delay_parameter_in_a_turn(flavour):
+    """A fix 60 ms old when sent (the printed VISO_DELAY_MS / EKF2_EV_DELAY) is dated back to
+    its exposure: its yaw agrees with the truth there even in a turn."""
+    turning = simulate_flight(10.0, 400.0, seed=5, level_start_s=0.0)
+    with StandIn(flavour, flight=turning) as s:
+        c = client(s)
+        time.sleep(0.2)
+        for _ in range(16):
+            q = turning.q_at(s.flight_s() - 0.060)[0]
+            c.mav.send(odometry_message(c.mav, flavour, int(time.monotonic() * 1e6), q, P_BODY, 80, 0))
+            time.sleep(0.05)
+        settle(s, 16)
+        rate = np.abs(np.diff(turning.yaw)).max() * turning.imu_rate_hz
+        errors = [abs(math.remainder(yaw - truth, 2 * math.pi)) for _, yaw, _, truth in s.fused]
+        assert len(errors) >= 15 and rate > math.radians(5.0)
+        assert max(errors) < rate * 0.012  # the transport's few ms, not the 60 ms
 
 
 ARDUPILOT_BAD = [
@@ -182,8 +203,7 @@ PX4_BAD = [
 
 
 def test_bad_odometry_is_rejected_for_the_reason_the_source_gives(stand_in, flavour):
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     send_odometry(c, stand_in, 3)  # fusion running
     good = odometry_message(c.mav, flavour, 0, FLIGHT.q_at(0.0)[0], P_BODY, 80, 0)
     cases = ARDUPILOT_BAD if flavour == "ardupilot" else PX4_BAD
@@ -206,8 +226,7 @@ def test_bad_odometry_is_rejected_for_the_reason_the_source_gives(stand_in, flav
 
 
 def test_gps_input_yaw_is_not_fused_by_either_autopilot(stand_in, flavour):
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     c.mav.send(gps_input_yaw_message(c.mav, int(time.monotonic() * 1e6), 1.0))
     settle(stand_in, 1)
     reason = {"ardupilot": "gps_type", "px4": "no_gps_input_handler"}[flavour]
@@ -216,8 +235,7 @@ def test_gps_input_yaw_is_not_fused_by_either_autopilot(stand_in, flavour):
 
 def test_gps_input_without_a_3d_fix_gives_ardupilot_no_yaw():
     with StandIn("ardupilot", flight=FLIGHT, params={"GPS2_TYPE": 14, "EK3_SRC1_YAW": 2}) as s:
-        c = connect(s.uri)
-        wait(c, "HEARTBEAT")
+        c = client(s)
         c.mav.send(gps_input_yaw_message(c.mav, int(time.monotonic() * 1e6), 1.0))
         settle(s, 1)
         assert s.rejected == {"fix_below_3d": 1}
@@ -225,8 +243,7 @@ def test_gps_input_without_a_3d_fix_gives_ardupilot_no_yaw():
 
 def test_state_changing_messages_are_recorded_as_forbidden(px4):
     stand_in = px4
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     request(c, 30, 5.0)
     c.mav.command_long_send(1, 1, mav2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     c.mav.param_set_send(1, 1, b"EK3_SRC1_YAW", 6, mav2.MAV_PARAM_TYPE_INT8)
@@ -238,8 +255,7 @@ def test_state_changing_messages_are_recorded_as_forbidden(px4):
 
 def test_reboot_restarts_the_boot_clock_and_forgets_the_streams(ardupilot):
     stand_in = ardupilot
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     request(c, 2, 10.0)
     count(c, 0.6)
     before = wait(c, "SYSTEM_TIME").time_boot_ms
@@ -253,8 +269,7 @@ def test_reboot_restarts_the_boot_clock_and_forgets_the_streams(ardupilot):
 
 def test_dropped_link_goes_silent_both_ways_then_resumes(px4):
     stand_in = px4
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     request(c, 30, 20.0)
     stand_in.drop_link(0.6)
     count(c, 0.1)  # what was on its way
@@ -267,8 +282,7 @@ def test_dropped_link_goes_silent_both_ways_then_resumes(px4):
 
 def test_nan_injection_second_autopilot_and_foreign_traffic_reach_the_client(ardupilot):
     stand_in = ardupilot
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     request(c, 30, 20.0)
     stand_in.inject_nan(0.5)
     count(c, 0.1)  # what was on its way
@@ -286,8 +300,7 @@ def test_nan_injection_second_autopilot_and_foreign_traffic_reach_the_client(ard
 
 def test_imu_stream_stops_on_demand(px4):
     stand_in = px4
-    c = connect(stand_in.uri)
-    wait(c, "HEARTBEAT")
+    c = client(stand_in)
     request(c, 105, 50.0)
     stand_in.stop_imu(0.4)
     count(c, 0.1)

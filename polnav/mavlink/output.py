@@ -191,7 +191,8 @@ def odometry_message(mav, autopilot: str, time_usec: int, q_nb: ArrayLike, att_c
     ``quality``: 0-100 (1 worst, 100 best, 0 unknown; MAVLink's int8 field). ``reset_counter``:
     bumped on a realignment (both autopilots then reset their yaw to the sample), sent modulo
     256. Position is the placeholder (0, 0, 0) of variance :data:`PLACEHOLDER_POSITION_VAR_M2`;
-    velocity and angular rates NaN (unknown)."""
+    velocity and angular rates NaN (unknown). Raises within 1e-6 of pitch +-90 deg, where the
+    yaw (and its variance) are not defined: send nothing there."""
     ap = _autopilot(autopilot)
     if isinstance(time_usec, bool) or not isinstance(time_usec, (int, np.integer)) or time_usec < 0:
         raise PolnavError(f"time_usec must be a non-negative integer (us), got {time_usec!r}")
