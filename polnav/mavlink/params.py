@@ -36,8 +36,9 @@ class Param:
 def _ardupilot_odometry(delay_ms: float) -> list[Param]:
     return [
         Param("AHRS_EKF_TYPE", 3, "EKF3: the external-navigation rules followed are NavEKF3's"),
-        Param("VISO_TYPE", 1, "MAVLink: AP_VisualOdom::init creates the MAV backend that takes ODOMETRY "
-                              "(reboot required)"),
+        Param("VISO_TYPE", 1, "MAVLink: AP_VisualOdom::init creates the MAV backend, which passes the attitude "
+                              "as sent; not 2 or 3 (IntelT265 / VOXL), whose backend aligns the yaw to the "
+                              "AHRS (align_yaw_to_ahrs) (reboot required)"),
         Param("VISO_DELAY_MS", round(min(delay_ms, 250.0)),
               "exposure to send, ms (range 0-250): ArduPilot stamps a sample at its jitter-corrected arrival "
               "minus this (NavEKF3_core::writeExtNavData)"),
