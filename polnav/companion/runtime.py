@@ -15,7 +15,9 @@ exposure. Without a recent fused fix nothing is sent, and the autopilot falls ba
 
 A filter *session* ends when its data can no longer be trusted to follow on: the link lost, the
 autopilot rebooted, a clock jump, or a gap in the IMU of more than :data:`MAX_IMU_GAP_S`. A new
-filter starts from the next gravity and sun fix; fixes exposed before its first IMU sample are
+filter starts from the compass alone, its polarization horizon and sun (the accelerometer is given
+to it only once started: a restart may come in a turn, where the specific force is off the
+vertical); fixes exposed before its first IMU sample are
 dropped (counted ``stale``), and ODOMETRY's ``reset_counter`` is bumped, as it is on a
 realignment of the filter. The ground station gets STATUSTEXT on each change (no fix and why,
 night, link lost and back, the IMU stream, compass degraded) and NAMED_VALUE_FLOAT ``PN_HDG_SIG``
@@ -136,8 +138,10 @@ class Companion:
         self.reset_counter = 0
         self.latency_s: list[float] = []  # exposure to the wire
         self.state_age_s: list[float] = []  # the attitude's time to the wire
-        #: each sample sent: its time (companion s), yaw and yaw sigma (rad, ZYX)
-        self.sent_log: deque[tuple[float, float, float]] = deque(maxlen=100_000)
+        #: each sample sent: its time and its fix's exposure (companion s), yaw and yaw sigma (rad, ZYX)
+        self.sent_log: deque[tuple[float, float, float, float]] = deque(maxlen=100_000)
+        #: each filter restart: when (companion s) and why
+        self.restarts: list[tuple[float, str]] = []
         self.log: list[str] = []
         self._session_no = 0
         self._accepted: deque[bool] = deque(maxlen=COMPASS_QUALITY_WINDOW)
@@ -201,6 +205,7 @@ class Companion:
         self._omega = np.zeros(3)  # the body rate of the latest IMU sample, bias removed
         self._waiting: list[float] = []  # exposure times of the fixes pushed, not yet released
         if why is not None:
+            self.restarts.append((self.link.now(), why))
             self.limiter.reset()
             self.reset_counter = (self.reset_counter + 1) % 256
             self._say(f"filter restarted: {why}")
@@ -224,6 +229,8 @@ class Companion:
         if self._t_first is None:
             self._t_first = s.t
         self._t_imu = s.t
+        if not self.filter.initialized:  # a start from the compass alone (module docstring)
+            s = ImuSample(s.t, s.gyro_rad_s)
         self.pipeline.push(s)
         self.counters.add("imu")
         self._omega = s.gyro_rad_s - self.filter.gyro_bias
@@ -309,7 +316,8 @@ class Companion:
                 self.latency_s.append(sent_at - t_exposure)
             self.state_age_s.append(sent_at - t)
             sigma = self._sigma_deg(cov)
-            self.sent_log.append((t, math.radians(float(f.euler_deg[2])), math.radians(float(sigma[2]))))
+            self.sent_log.append((t, self._fused_exposure, math.radians(float(f.euler_deg[2])),
+                                  math.radians(float(sigma[2]))))
             t_boot = link.sync.to_autopilot(t)
             if self.view is not None and t_boot is not None:
                 self.view.attitude(t_boot, q, sigma)
@@ -403,10 +411,11 @@ class Companion:
             "link": dict(link.counts), "sent": dict(link.sent), "streams": dict(link.streams),
             "timesync": dict(link.sync.counts), "telemetry": dict(self.telemetry.counts),
             "reset_counter": self.reset_counter, "sessions": self._session_no,
+            "restarts": [why for _, why in self.restarts],
             "latency_p50_s": float(np.percentile(lat, 50)) if lat.size else None,
             "latency_p99_s": float(np.percentile(lat, 99)) if lat.size else None,
             "state_age_p50_s": float(np.percentile(age, 50)) if age.size else None,
-            "yaw_sigma_sent_deg_p50": (float(np.degrees(np.median([s for _, _, s in self.sent_log])))
+            "yaw_sigma_sent_deg_p50": (float(np.degrees(np.median([s for *_, s in self.sent_log])))
                                        if self.sent_log else None),
             "status": self.status.current(),
         }
