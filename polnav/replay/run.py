@@ -23,7 +23,7 @@ from polnav.filter import AttitudeFilter
 from polnav.io import read_camera
 from polnav.io.logs import read_log
 from polnav.io.logs.model import FlightLog
-from polnav.pipeline import CompassStage, Pipeline, gravity_block, imu_samples, run_filter
+from polnav.pipeline import CompassStage, Pipeline, gravity_block, imu_blocks
 from polnav.progress import progress
 from polnav.replay.compare import series_vs_autopilot, statistics
 from polnav.replay.context import AutopilotAttitude, ReplayRefused, imu_stream, time_place
@@ -155,18 +155,28 @@ def _replay(log: FlightLog, o: ReplayOptions, res: ReplayResult) -> None:
         elev = exposures.elevation_deg
         raise ReplayRefused(f"no usable sky during the log: the sun is {elev.min():.1f} to {elev.max():.1f} deg high "
                             f"(night below the compass' limit) or the camera never faces the sky")
+    stage = None
     if o.mode == "model":
         sigma = o.sun_sigma_deg if o.sun_sigma_deg is not None else model_sigma_deg(
             camera, exposures, camera_key=str(Path(o.camera_path).resolve()) if o.camera_path else "default")
-        obs = model_observations(exposures, sigma, o.seed)
+        source = model_observations(exposures, sigma, o.seed)
         res.filter["model_sigma_deg"] = sigma
-        hist = run_filter(imu.t, imu.gyro_rad_s, imu.acc_m_s2, obs, kind=o.kind, record_every=record_every,
-                          gravity_rate_hz=GRAVITY_RATE_HZ)
-        res.observations = len(obs)
     else:
-        hist, n = _compass_replay(imu, exposures, camera, o, record_every, res,
-                                  recorded if o.mode == "frames" else None)
-        res.observations = n
+        stage = _compass_stage(camera, exposures, o, res)
+        source = (rendered_exposures(camera, exposures, o.seed) if o.mode == "render"
+                  else recorded_events(camera, recorded))
+    pipe = Pipeline(AttitudeFilter(o.kind, history_every=record_every), compass=stage,
+                    gravity_every=gravity_block(imu.t, GRAVITY_RATE_HZ))
+    # a block a second of log: the progress bar counts seconds of the flight replayed
+    per_s = max(1, round(imu.rate_hz))
+    blocks = imu_blocks(imu.t, imu.gyro_rad_s, imu.acc_m_s2, block_size=per_s)
+    if o.show_progress:
+        blocks = progress(blocks, total=-(-imu.t.size // per_s), desc=f"{Path(res.log).name}: {o.mode}",
+                          unit="s of log")
+    hist = pipe.run(blocks, source)
+    res.observations = pipe.counts["observations"]
+    if stage is not None:
+        _count_fixes(stage, res)
     h = hist.health
     res.accepted = sum(int(h.get(f"{k}_accepted", 0)) for k in _CAMERA_KINDS)
     res.rejected = sum(int(h.get(f"{k}_rejected", 0)) for k in _CAMERA_KINDS)
@@ -191,31 +201,22 @@ def _replay(log: FlightLog, o: ReplayOptions, res: ReplayResult) -> None:
         res.magnetometer, res.mag_heading = mag
 
 
-def _compass_replay(imu, exposures: Exposures, camera: Camera, o: ReplayOptions, record_every: int,
-                    res: ReplayResult, recorded):
-    """The render or frames path: frames through the compass, then the filter."""
+def _compass_stage(camera: Camera, exposures: Exposures, o: ReplayOptions, res: ReplayResult) -> CompassStage:
+    """The compass on each frame (render and frames paths), keeping its patterns if asked."""
     eph = {float(t): exposures.ephemeris(k) for k, t in enumerate(exposures.t)}
 
     def keep(ev, fix) -> None:
         if o.keep_images:
             res.images.append(pattern_image(camera, ev, fix))
 
-    stage = CompassStage(camera, eph.get, on_fix=keep)
-    filt = AttitudeFilter(o.kind, history_every=record_every)
-    pipe = Pipeline(filt, compass=stage, gravity_every=gravity_block(imu.t, GRAVITY_RATE_HZ))
-    if recorded is None:
-        frames = rendered_exposures(camera, exposures, o.seed)
-        total = int(exposures.usable.sum())
-    else:
-        frames = recorded_events(camera, recorded)
-        total = len(recorded)
-    bar = progress(frames, total=total, desc=f"{Path(res.log).name}: {o.mode}", unit="frame",
-                   leave=False) if o.show_progress else frames
-    hist = pipe.run(imu_samples(imu.t, imu.gyro_rad_s, imu.acc_m_s2), bar)
+    return CompassStage(camera, eph.get, on_fix=keep)
+
+
+def _count_fixes(stage: CompassStage, res: ReplayResult) -> None:
+    """The compass' fixes, and its exposures without one by reason."""
     res.filter["compass_fixes"] = sum(1 for _, f in stage.fixes if f.sun is not None)
     res.filter["compass_no_fix"] = {}
     for _, f in stage.fixes:
         if f.reason:
             key = f.reason.split(":")[0]
             res.filter["compass_no_fix"][key] = res.filter["compass_no_fix"].get(key, 0) + 1
-    return hist, pipe.counts["observations"]
