@@ -334,24 +334,31 @@ class Pipeline:
 
     def _imu_block(self, blk: ImuBlock) -> None:
         """The samples of ``blk`` as :meth:`_imu` one by one would take them: propagated in runs
-        that end where a gravity block ends or a pending event arrives."""
+        that end where a pending event arrives, the gravity blocks' means given to
+        :meth:`~polnav.filter.AttitudeFilter.predict_block` (with an airspeed, the runs end at
+        them too, for :meth:`~polnav.filter.AttitudeFilter.update_gravity`)."""
         f = self.filter
         t, gyro = blk.t, blk.gyro_rad_s
         n = t.size
         ends, means, speeds = self._gravity.add_block(t, gyro, blk.acc_m_s2, blk.airspeed_m_s)
         arrivals = np.searchsorted(t, [p[0] for p in self._pending], side="left")
-        stops = np.union1d(np.union1d(ends, arrivals[arrivals < n]), [n - 1]).tolist()
-        ends = ends.tolist()
+        stops = np.union1d(arrivals[arrivals < n], [n - 1])
+        if blk.airspeed_m_s is not None:
+            stops = np.union1d(stops, ends)
         g = i = 0
-        for j in stops:
-            f.predict_block(t[i:j + 1], gyro[i:j + 1])
-            if g < len(ends) and ends[g] == j:
-                f.update_gravity(means[g], float(t[j]), airspeed_m_s=speeds[g])
-                g += 1
+        for j in stops.tolist():
+            if blk.airspeed_m_s is None:
+                h = int(np.searchsorted(ends, j, side="right"))
+                f.predict_block(t[i:j + 1], gyro[i:j + 1], ends[g:h] - i, means[g:h])
+                g = h
+            else:
+                f.predict_block(t[i:j + 1], gyro[i:j + 1])
+                if g < len(ends) and ends[g] == j:
+                    f.update_gravity(means[g], float(t[j]), airspeed_m_s=speeds[g])
+                    g += 1
             self._release(float(t[j]))
             i = j + 1
         self.counts["imu"] += n
-
     def _release(self, t: float) -> None:
         """Fuse the frames and observations that have arrived by the IMU time ``t``."""
         f = self.filter

@@ -83,6 +83,38 @@ def test_predict_block_is_predict_sample_by_sample(kind, sensitivity):
     assert len(fa.history) == 40 // 3
 
 
+@pytest.mark.parametrize("kind, mode", [("ekf", "inertial"), ("ukf", "inertial"), ("ekf", "block")])
+def test_predict_block_with_accelerometer_samples_is_predict_then_update_gravity(kind, mode):
+    """The inertial average's samples in the compiled loop (its fusions every 1/3 s between the
+    loops; its first sample, a zero one and the block mode by update_gravity) as predict and
+    update_gravity sample by sample."""
+    rng = np.random.default_rng(3)
+    fa, fb = (AttitudeFilter(kind, gravity_mode=mode, history_every=5) for _ in range(2))
+    t = np.arange(1, 801) * 0.0025
+    w = rng.normal(0.0, 0.3, (800, 3))
+    at = np.arange(7, 800, 8)
+    acc = np.array([0.4, -0.3, -9.7]) + rng.normal(0.0, 0.2, (at.size, 3))
+    acc[5] = 0.0  # skipped
+    for f in (fa, fb):
+        f.initialize([0.9, 0.1, -0.2, 0.3], t=0.0)
+    for lo, hi in ((0, 300), (300, 800)):
+        sel = (at >= lo) & (at < hi)
+        fa.predict_block(t[lo:hi], w[lo:hi], at[sel] - lo, acc[sel])
+    e = 0
+    for k in range(800):
+        fb.predict(w[k], t[k])
+        if e < at.size and at[e] == k:
+            fb.update_gravity(acc[e], t[k])
+            e += 1
+    h = fa.health
+    assert h["gravity_accepted"] >= 5 and h["gravity_skipped"] == 1
+    _same_state(fa, fb, atol_q=1e-12)
+    _same_rows(fa.history, fb.history)
+    np.testing.assert_allclose(fa.history.nis, fb.history.nis, rtol=1e-9)
+    if mode == "inertial":
+        np.testing.assert_allclose(fa._grav.state.flat(), fb._grav.state.flat(), rtol=1e-12, atol=1e-12)
+
+
 def test_ukf_block_goes_sample_by_sample_from_a_covariance_it_cannot_factor():
     fa, fb = _filters("ukf", False)
     for f in (fa, fb):
@@ -136,3 +168,17 @@ def test_predict_block_refuses_bad_runs_whole(t, w, match):
     with pytest.raises(PolnavError, match=match):
         f.predict_block(t, w)
     assert f.t == 0.0 and f.health["predicts"] == 0
+
+
+@pytest.mark.parametrize("at, acc, match", [
+    ([0], None, "together"),
+    ([1, 1], [[0, 0, -9.8]] * 2, "increasing"),
+    ([2], [[0, 0, -9.8]], "increasing"),
+    ([0.5], [[0, 0, -9.8]], "indices"),
+    ([0], [[0, 0, np.nan]], "finite"),
+])
+def test_predict_block_refuses_bad_accelerometer_samples(at, acc, match):
+    f = AttitudeFilter("ekf")
+    f.initialize([1.0, 0.0, 0.0, 0.0], t=0.0)
+    with pytest.raises(PolnavError, match=match):
+        f.predict_block([0.1, 0.2], [[0, 0, 0], [0, 0, 0]], at, acc)

@@ -24,13 +24,14 @@ import numpy as np
 
 from polnav.checks import array
 from polnav.errors import PolnavError
-from polnav.filter.backend import kernels, sensitivity_of
+from polnav.filter.backend import sensitivity_of
+from polnav.filter.compiled import kernels
 from polnav.filter.checks import time_s, vec3
 from polnav.filter.config import FilterConfig
-from polnav.filter.delay import DelayBuffer, next_gyro, replay, split_run
+from polnav.filter.delay import DelayBuffer, replay, run_to
 from polnav.filter.ekf import ErrorStateEKF
 from polnav.filter.gating import Gating, new_health
-from polnav.filter.gravity import GravityAverager
+from polnav.filter.gravity import GravityAverage, GravityAverager
 from polnav.filter.gravity_fusion import GravityFusion
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import ImuNoise
@@ -57,6 +58,28 @@ MAX_AHEAD_S = 0.1
 
 #: A gyro sample beyond this (rad/s, per axis; MEMS gyros saturate near 35) is refused.
 MAX_RATE_RAD_S = 1000.0
+
+_NO_AT = np.zeros(0, dtype=np.int64)
+_NO_ACC = np.zeros((0, 3))
+_NO_AVERAGE = np.zeros(16)
+
+
+def _gravity_samples(acc_at, acc_m_s2, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`AttitudeFilter.predict_block`'s accelerometer samples, checked: increasing sample
+    indices in ``[0, k)`` (int64) and finite rows (m, 3)."""
+    if acc_at is None and acc_m_s2 is None:
+        return _NO_AT, _NO_ACC
+    if acc_at is None or acc_m_s2 is None:
+        raise PolnavError("predict_block takes acc_at and acc_m_s2 together")
+    at = np.asarray(acc_at)
+    acc = np.ascontiguousarray(array(acc_m_s2, "acc_m_s2"))
+    m = at.size
+    if at.shape != (m,) or (m and at.dtype.kind not in "iu") or acc.shape != (m, 3):
+        raise PolnavError(f"predict_block needs acc_at (m,) sample indices and acc_m_s2 (m, 3), got shapes {at.shape} "
+                          f"and {acc.shape}")
+    if m and (at[0] < 0 or at[-1] >= k or np.any(np.diff(at) <= 0) or not np.all(np.isfinite(acc))):
+        raise PolnavError(f"acc_at must be increasing indices of the {k} samples and acc_m_s2 finite")
+    return at.astype(np.int64), acc
 
 
 class AttitudeFilter(GravityFusion):
@@ -90,6 +113,8 @@ class AttitudeFilter(GravityFusion):
         self.history = FilterHistory()
         self._time_var = cfg.obs_time_var_s2
         self._g = float(cfg.gravity_m_s2)
+        #: the compiled gravity average's parameters: its time constant, the turn term's speed
+        self._gpar = np.array((cfg.gravity_tau_s, cfg.gravity_implied_speed_m_s))
         self._gating = Gating(cfg)
         self._gate = self._gating.thresholds
         self._health: dict = {}
@@ -221,16 +246,19 @@ class AttitudeFilter(GravityFusion):
             be = self._be
             self.history.record_state(t, be.q, be.b, be.P, be.c)
 
-    def predict_block(self, t, gyro_rad_s) -> None:
+    def predict_block(self, t, gyro_rad_s, acc_at=None, acc_m_s2=None) -> None:
         """:meth:`predict` for each sample of a run, ``gyro_rad_s`` (k, 3) rad/s at the times
-        ``t`` (k,) s, the counters and history rows the same; after the start and with increasing
-        times, in one compiled loop (:mod:`polnav.filter.propagation`) that agrees with
-        :meth:`predict` to rounding (docs/filter.md)."""
+        ``t`` (k,) s, and :meth:`update_gravity` with ``acc_m_s2[e]`` (m, 3) right after the
+        sample ``acc_at[e]`` (m,) (indices, increasing); the counters and history rows the same.
+        After the start and with increasing times in compiled loops
+        (:mod:`polnav.filter.propagation`), the inertial average's samples included, its fusions
+        between them: the same as sample by sample to rounding (docs/filter.md)."""
         ts = np.ascontiguousarray(array(t, "t"))
         ws = np.ascontiguousarray(array(gyro_rad_s, "gyro_rad_s"))
         k = ts.size
         if ts.shape != (k,) or ws.shape != (k, 3):
             raise PolnavError(f"predict_block needs t (k,) and gyro_rad_s (k, 3), got shapes {ts.shape} and {ws.shape}")
+        at, acc = _gravity_samples(acc_at, acc_m_s2, k)
         if k == 0:
             return
         status = kernels().check_run(ts, ws, MAX_RATE_RAD_S)
@@ -239,38 +267,77 @@ class AttitudeFilter(GravityFusion):
                               "(or is not a number): not body rates")
         if status == -2:
             raise PolnavError("t must be finite")
-        if status == 1 or not self.initialized:
-            for tk, wk in zip(ts.tolist(), ws):  # before the start, or times that do not increase
-                self.predict(wk, tk)
-            return
-        i = 0  # the first sample after a start without a time, and those not after now
-        while i < k and (self._t is None or ts[i] <= self._t):
+        i = e = 0  # sample by sample: before the start, times that do not increase, the first sample
+        # after a start without a time and those not after now
+        while i < k and (status == 1 or not self.initialized or self._t is None or ts[i] <= self._t):
             self.predict(ws[i], float(ts[i]))
+            if e < at.size and at[e] == i:
+                self.update_gravity(acc[e], float(ts[i]))
+                e += 1
             i += 1
-        if i == k:
-            return
-        ts, ws = ts[i:], ws[i:]
+        while i < k:
+            if e < at.size and (self.gravity_mode != "inertial" or self._grav.state is None):
+                j = int(at[e]) + 1  # a sample the average cannot take compiled: in update_gravity
+                self._predict_run(ts[i:j], ws[i:j], _NO_AT, _NO_ACC)
+                self.update_gravity(acc[e], float(ts[j - 1]))
+                e += 1
+            else:
+                j = k
+                self._predict_run(ts[i:], ws[i:], at[e:] - i, acc[e:])
+                e = at.size
+            i = j
+
+    def _predict_run(self, ts: np.ndarray, ws: np.ndarray, at: np.ndarray, acc: np.ndarray) -> None:
+        """:meth:`_propagate_run` counted and recorded as predictions."""
         every = self.history_every
-        first = every - 1 - self._n_predict % every if every > 0 else ts.size
-        rows_x, rows_P = self._propagate_block(ts, ws, first, every)
+        first = every - 1 - self._n_predict % every if every > 0 else 0
+        self._propagate_run(ts, ws, at, acc, first, every)
         self._health["predicts"] += ts.size
         self._n_predict += ts.size
-        if rows_x.shape[0]:
-            self.history.record_states(ts[first::every].copy(), rows_x, rows_P)
 
-    def _propagate_block(self, ts: np.ndarray, ws: np.ndarray, first: int = 0,
-                         every: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Propagate through the samples ``ws`` at ``ts`` (increasing, after now) as one event;
-        returns the rows of the states after the samples ``first, first + every, ...``."""
-        grav = self._grav
-        rot, rows_x, rows_P = self._be.predict_block(self._t, ts, ws, grav.rot, first, every)
-        if grav.state is not None:
-            grav.rot = rot
-        self._t = float(ts[-1])
-        self._last_gyro = ws[-1]
-        self._push_event(self._t, ("gyros", ts, ws))
-        return rows_x, rows_P
-
+    def _propagate_run(self, ts: np.ndarray, ws: np.ndarray, at: np.ndarray, acc: np.ndarray, first: int = 0,
+                       every: int = 0) -> None:
+        """Propagate through the samples ``ws`` at ``ts`` (increasing, after now) with the
+        inertial average's samples ``acc`` after the samples ``at`` (its started, no airspeed),
+        compiled; the average's fusions when due, and the UKF's samples whose covariance it
+        cannot factor, here between the compiled stretches, each stretch one delay-buffer event
+        ``("gyros", ts, ws, at, acc)``. With ``every > 0`` a history row after the samples
+        ``first, first + every, ...``."""
+        grav, h, k = self._grav, self._health, ts.size
+        i = e = 0
+        while i < k:
+            g = grav.state.flat() if at.size > e else _NO_AVERAGE
+            gout = np.zeros(3, dtype=np.int64)
+            f = (first - i) % every if every > 0 else 0
+            run_at, run_acc = (at, acc) if i == 0 and e == 0 else (at[e:] - i, acc[e:])
+            done, ne, rot, rows_x, rows_P = self._be.predict_block(self._t, ts[i:], ws[i:], grav.rot, f, every,
+                                                                   (g, run_at, run_acc, self._gpar, gout))
+            if done:
+                j = i + done
+                if grav.state is not None:
+                    grav.rot = rot
+                if ne:
+                    grav.state = GravityAverage.from_flat(g)
+                self._t = float(ts[j - 1])
+                self._last_gyro = ws[j - 1]
+                if rows_x.shape[0]:
+                    self.history.record_states(ts[i + f:j:every].copy(), rows_x, rows_P)
+                if not self._replaying:
+                    h["gravity_samples"] += int(gout[0])
+                    h["gravity_skipped"] += int(gout[1])
+                if gout[2]:
+                    self._fuse_average(self._t)
+                self._push_event(self._t, ("gyros", ts[i:j], ws[i:j], run_at[:ne], run_acc[:ne]))
+                i, e = j, e + ne
+            if i < k and not gout[2]:  # the UKF's sample whose covariance it cannot factor
+                self._propagate(ws[i], float(ts[i]))
+                if every > 0 and (i - first) % every == 0:
+                    be = self._be
+                    self.history.record_state(self._t, be.q, be.b, be.P, be.c)
+                while e < at.size and at[e] == i:
+                    self._acc_step(acc[e])
+                    e += 1
+                i += 1
     def _propagate(self, w: np.ndarray, t: float) -> None:
         dq = self._be.predict(w, t - self._t)
         grav = self._grav
@@ -370,15 +437,14 @@ class AttitudeFilter(GravityFusion):
         self._grav.restore((gav, gav_rot))
         self._be.set_state(state)
         self._t = t0
-        # the gyro sample that covers (t0, t1] is the next one (at t0 itself the snapshot's own
-        # sample stays the latest rate)
-        self._last_gyro = gyro
-        head = split_run(later, t)  # a run of samples that ends after t: on through those before it
-        if head is not None:
-            self._propagate_block(*head)
-        if t > self._t + 1e-9:
-            self._last_gyro = nxt = next_gyro(later, self._last_gyro)
-            self._propagate(nxt, t)
+        self._last_gyro = gyro  # (at t0 itself the snapshot's own sample stays the latest rate)
+        run = run_to(later, t, t0, gyro)
+        self._replaying = True  # (the run's accelerometer samples were counted when they came)
+        try:
+            if run is not None:
+                self._propagate_run(*run)
+        finally:
+            self._replaying = False
         self._health["delayed"] += 1
         accepted = action()
         self._replaying = True
@@ -393,10 +459,13 @@ class AttitudeFilter(GravityFusion):
         if te > self._t + 1e-12:
             self._propagate(w, te)
 
-    def _replay_gyros(self, ts: np.ndarray, ws: np.ndarray) -> None:
+    def _replay_gyros(self, ts: np.ndarray, ws: np.ndarray, at: np.ndarray, acc: np.ndarray) -> None:
         j = int(np.searchsorted(ts, self._t + 1e-12, side="right"))  # (the first covers the rest of its step)
-        if j < ts.size:
-            self._propagate_block(ts[j:], ws[j:])
+        if j == 0:
+            self._propagate_run(ts, ws, at, acc)
+        elif j < ts.size:
+            later = at >= j
+            self._propagate_run(ts[j:], ws[j:], at[later] - j, acc[later])
 
     def _fuse_now(self, kind: str, model, replay: bool = False, record: bool = True) -> bool:
         be = self._be

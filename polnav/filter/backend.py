@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from polnav.filter.quaternion import euler_zyx_s, exp_s, mul_s, normalize_s
+from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
-__all__ = ["NominalState", "corrected_rate_s", "inv_small", "kernels", "sensitivity_of"]
+__all__ = ["NominalState", "corrected_rate_s", "inv_small", "rows_for", "sensitivity_of"]
 
 #: the gyro correction of an ideal gyro (``C = 0``)
 C_ZERO = (0.0,) * 9
@@ -26,18 +26,17 @@ for _z in _ZERO_ERRORS.values():
     _z.flags.writeable = False
 
 
-_KERNELS = None
+_NO_ROWS = {n: (np.empty((0, 19)), np.empty((0, n, n))) for n in (6, 15)}
 
 
-def kernels():
-    """:mod:`polnav.filter.propagation` (the compiled propagation), imported on first use: numba
-    takes as long to import as the rest of the filter."""
-    global _KERNELS
-    if _KERNELS is None:
-        import polnav.filter.propagation as propagation
-
-        _KERNELS = propagation
-    return _KERNELS
+def rows_for(k: int, first: int, every: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Empty history rows for the compiled propagation (:mod:`polnav.filter.propagation`) to
+    record the states after the samples ``first, first + every, ...`` of ``k`` into: ``x``
+    (m, 19) ``[q, b, c, roll, pitch, yaw]`` and ``P`` (m, n, n)."""
+    if every <= 0 or first >= k:
+        return _NO_ROWS[n]
+    m = (k - 1 - first) // every + 1
+    return np.empty((m, 19)), np.empty((m, n, n))
 
 
 def corrected_rate_s(omega, b, c) -> tuple[float, float, float]:
@@ -75,7 +74,8 @@ def inv_small(S: np.ndarray) -> np.ndarray:
 
 class NominalState:
     """Nominal ``q``, ``b``, ``c`` and filterpy's ``kf`` (set by the subclass): state snapshots
-    for delayed fusion, undo of a gated update, and the error injection after an update.
+    for delayed fusion, undo of a gated update, the error injection after an update, and the
+    compiled propagation's state (the subclass's ``run`` calls its kernel).
     ``n``: the error state's length, 6 (attitude and bias) or 15 (and the gyro correction)."""
 
     kf: object
@@ -120,9 +120,18 @@ class NominalState:
         self.w = tuple(v[20:])
         return tuple(v[16:20])
 
-    def row(self) -> np.ndarray:
-        """``[q, b, c, roll, pitch, yaw]`` (19,), a row as the compiled propagation records it."""
-        return np.array((*self.q, *self.b.tolist(), *self.c, *euler_zyx_s(self.q)))
+    def predict_block(self, t0: float, ts: np.ndarray, ws: np.ndarray, rot: tuple, first: int, every: int,
+                      gravity: tuple) -> tuple[int, int, tuple, np.ndarray, np.ndarray]:
+        """:meth:`predict` from ``t0`` over the samples ``ws`` (k, 3) at the times ``ts`` (k,),
+        compiled (:mod:`polnav.filter.propagation`, whose docstring has the arguments): ``rot``
+        multiplied by every step's rotation, the rows after the samples ``first, first + every,
+        ...`` (none with ``every = 0``), ``gravity = (g, acc_at, acc, gpar, gout)`` the inertial
+        average's samples. Returns the samples propagated and accelerometer samples taken (the
+        kernel may stop early), ``rot`` and the rows recorded."""
+        x, P = self.vector(rot), self.kf.P.copy()
+        rows_x, rows_P = rows_for(ts.size, first, every, self.n)
+        done, r, e = self.run(x, P, t0, ts, ws, (first, every, rows_x, rows_P), gravity)
+        return done, e, self.set_vector(x, P), rows_x[:r], rows_P[:r]
 
     def reset(self, q, b, P, c=None) -> None:
         self.q = normalize_s(tuple(float(v) for v in q))

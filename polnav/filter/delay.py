@@ -2,7 +2,8 @@
 that an observation stamped in the past is fused at its own time and the later events replayed.
 
 An event is ``None`` (a start or reset), ``("gyro", w)`` (a propagation to its time),
-``("gyros", ts, ws)`` (a run of propagations, to the times ``ts`` with the samples ``ws``),
+``("gyros", ts, ws, at, acc)`` (a run of propagations, to the times ``ts`` with the samples
+``ws``, and the inertial-mode accelerometer samples ``acc`` after the samples ``at``),
 ``("acc", a, V)`` (an inertial-mode accelerometer sample, airspeed ``V`` or ``None``),
 ``("gacc", a, V, base)`` (a block-mode sample with an airspeed) or ``("obs", kind, model)``.
 Each entry is ``(t, event, backend state, latest gyro sample, gravity average, its rotation)``.
@@ -15,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["DelayBuffer", "next_gyro", "replay", "split_run"]
+__all__ = ["DelayBuffer", "replay", "run_to"]
 
 
 class DelayBuffer:
@@ -53,33 +54,33 @@ class DelayBuffer:
         return evs[-1], later
 
 
-def next_gyro(later: list, default):
-    """The gyro sample of the first propagation among ``later`` (``default`` if none)."""
-    for e in later:
-        ev = e[1]
-        if ev is not None and ev[0] == "gyro":
-            return ev[1]
-        if ev is not None and ev[0] == "gyros":
-            return ev[2][0]
-    return default
-
-
-def split_run(later: list, t: float):
-    """The samples ``(ts, ws)`` at or before ``t`` (within 1 ns) of the run of propagations that
-    ``later`` (from :meth:`DelayBuffer.rewind`) starts with, removed from it; ``None`` if none."""
-    if not later or later[0][1] is None or later[0][1][0] != "gyros":
-        return None
-    te, (_, ts, ws), *rest = later[0]
-    j = int(np.searchsorted(ts, t + 1e-9, side="right"))  # < ts.size: the run ends after t
-    if j == 0:
-        return None
-    later[0] = (te, ("gyros", ts[j:], ws[j:]), *rest)
-    return ts[:j], ws[:j]
+def run_to(later: list, t: float, t0: float, gyro) -> tuple | None:
+    """The propagation from a snapshot at ``t0`` (latest gyro sample ``gyro``) to ``t``, the
+    events after it ``later`` (from :meth:`DelayBuffer.rewind`), as a run ``(ts, ws, at,
+    acc)``: the samples at or before ``t`` (within 1 ns) of the run of propagations that
+    ``later`` starts with, with their accelerometer samples (taken off it), then, when ``t`` is
+    after them, a step to ``t`` at the rate of the sample that covers it; ``None`` when there
+    is nothing to propagate."""
+    ts, ws, at, acc = np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    if later and later[0][1] is not None and later[0][1][0] == "gyros":
+        te, (_, rts, rws, rat, racc), *rest = later[0]
+        j = int(np.searchsorted(rts, t + 1e-9, side="right"))  # < rts.size: the run ends after t
+        n = int(np.searchsorted(rat, j))
+        ts, ws, at, acc = rts[:j], rws[:j], rat[:n], racc[:n]
+        later[0] = (te, ("gyros", rts[j:], rws[j:], rat[n:] - j, racc[n:]), *rest)
+    if t > (float(ts[-1]) if ts.size else t0) + 1e-9:
+        for e in later:  # the rate over (t_previous, t]: the first propagation's
+            ev = e[1]
+            if ev is not None and ev[0] in ("gyro", "gyros"):
+                gyro = ev[1] if ev[0] == "gyro" else ev[2][0]
+                break
+        ts, ws = np.append(ts, t), np.vstack((ws, gyro))
+    return (ts, ws, at, acc) if ts.size else None
 
 
 def replay(later: list, gyro: Callable, gyros: Callable, acc: Callable, block_gravity: Callable,
            obs: Callable) -> None:
-    """Run the events ``later`` again, oldest first: ``gyro(w, t)``, ``gyros(ts, ws)``,
+    """Run the events ``later`` again, oldest first: ``gyro(w, t)``, ``gyros(ts, ws, at, acc)``,
     ``acc(a, V)``, ``block_gravity(a, V, base)``, ``obs(kind, model)`` (each records its event
     anew)."""
     for te, ev, *_ in later:
@@ -89,7 +90,7 @@ def replay(later: list, gyro: Callable, gyros: Callable, acc: Callable, block_gr
         if tag == "gyro":
             gyro(ev[1], te)
         elif tag == "gyros":
-            gyros(ev[1], ev[2])
+            gyros(*ev[1:])
         elif tag == "acc":
             acc(ev[1], ev[2])
         elif tag == "gacc":

@@ -31,7 +31,8 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from polnav.filter.backend import NominalState, inv_small, kernels
+from polnav.filter.backend import NominalState, inv_small
+from polnav.filter.compiled import kernels
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import exp_s, inverse_matrix_s, mul_s, normalize_s
 
@@ -49,6 +50,23 @@ _BIAS = [(i, 3 + j) for i in range(3) for j in range(3)]
 _SENS = [(i, 6 + 3 * i + j) for i in range(3) for j in range(3)]
 
 
+class _Kf(KalmanFilter):
+    """filterpy's linear filter with its update's formulas in the same order, without the copies
+    it keeps for inspection (``z``, ``x_post``, ``P_post``: a deepcopy and two copies, a tenth
+    of the update's time). ``R`` and ``H`` are required."""
+
+    def update(self, z, R=None, H=None) -> None:
+        self._log_likelihood = self._likelihood = self._mahalanobis = None
+        self.y = z - np.dot(H, self.x)
+        PHT = np.dot(self.P, H.T)
+        self.S = np.dot(H, PHT) + R
+        self.SI = self.inv(self.S)
+        self.K = np.dot(PHT, self.SI)
+        self.x = self.x + np.dot(self.K, self.y)
+        I_KH = self._I - np.dot(self.K, H)
+        self.P = np.dot(np.dot(I_KH, self.P), I_KH.T) + np.dot(np.dot(self.K, R), self.K.T)
+
+
 class ErrorStateEKF(NominalState):
     """The EKF backend of :class:`polnav.filter.AttitudeFilter` (use that class).
 
@@ -60,7 +78,7 @@ class ErrorStateEKF(NominalState):
     def __init__(self, noise: ImuNoise, n: int = 6) -> None:
         super().__init__(n)
         self.noise = noise
-        self.kf = KalmanFilter(dim_x=n, dim_z=2)
+        self.kf = _Kf(dim_x=n, dim_z=2)
         self.kf.inv = inv_small
         self.kf.x = self.zero
         self._F = np.eye(n)
@@ -112,17 +130,10 @@ class ErrorStateEKF(NominalState):
         kf.predict()
         return dq
 
-    def predict_block(self, t0: float, ts: np.ndarray, ws: np.ndarray, rot: tuple, first: int,
-                      every: int) -> tuple[tuple, np.ndarray, np.ndarray]:
-        """:meth:`predict` from ``t0`` over the samples ``ws`` (k, 3) at the times ``ts`` (k,),
-        compiled (:func:`polnav.filter.propagation.ekf_run`). Returns ``rot`` times every step's
-        rotation and the rows of the states after the samples ``first, first + every, ...``
-        (none with ``every = 0``) as the kernel records them."""
-        x, P = self.vector(rot), self.kf.P.copy()
-        kern = kernels()
-        rows_x, rows_P = kern.rows_for(ts.size, first, every, self.n)
-        kern.ekf_run(x, P, t0, ts, ws, self._noise, first, every, rows_x, rows_P)
-        return self.set_vector(x, P), rows_x, rows_P
+    def run(self, x: np.ndarray, P: np.ndarray, t0: float, ts: np.ndarray, ws: np.ndarray, rows: tuple,
+            gravity: tuple) -> tuple[int, int, int]:
+        """:func:`polnav.filter.propagation.ekf_run` (see :meth:`NominalState.predict_block`)."""
+        return kernels().ekf_run(x, P, t0, ts, ws, self._noise, *rows, *gravity)
 
     # -- update -----------------------------------------------------------------------------
     def update(self, model, R=None):

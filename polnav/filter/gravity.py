@@ -37,7 +37,7 @@ from polnav.filter.config import FilterConfig
 from polnav.filter.models import VectorModel, gravity_model, tangent_s
 from polnav.filter.quaternion import inverse_matrix_s, log_s, matvec_s, normalize_s
 
-__all__ = ["FAST_TAU_S", "GravityAverage", "GravityAverager", "block_model", "block_sigma", "centripetal"]
+__all__ = ["FAST_TAU_S", "GravityAverage", "GravityAverager", "average_step", "block_model", "block_sigma", "centripetal"]
 
 #: the time constant (s) of the fast average whose spread about the slow one is the linear
 #: acceleration (faster sample-to-sample noise is treated as white)
@@ -60,6 +60,17 @@ class GravityAverage(NamedTuple):
     white2: float  #: ``v2``, the white part's variance in the average (m^2/s^4)
     v_turn: float  #: the turn term's speed (m/s): the implied one, or the airspeed error
     v_comp: float  #: the compensation's average airspeed (m/s; 0 without compensation)
+
+    def flat(self) -> np.ndarray:
+        """The fields as 16 floats, as the compiled propagation takes the average."""
+        W, m, s2, t_last, t_next, wb, fast, v2, ve, vc = self
+        return np.array((W, *m, s2, t_last, t_next, *wb, *fast, v2, ve, vc))
+
+    @classmethod
+    def from_flat(cls, g: np.ndarray) -> GravityAverage:
+        """The average from :meth:`flat`'s 16 floats."""
+        v = g.tolist()
+        return cls(v[0], tuple(v[1:4]), v[4], v[5], v[6], tuple(v[7:10]), tuple(v[10:13]), v[13], v[14], v[15])
 
 
 def block_sigma(cfg: FilterConfig, base: float, dev: float, rate: float) -> float:
@@ -100,6 +111,41 @@ def block_model(cfg: FilterConfig, a: np.ndarray, V: float, base: float,
     return gravity_model(ac, math.sqrt(var))
 
 
+def average_step(s, rot, a: Vec3, t: float, v_turn: float, v_comp: float, tau: float) -> tuple:
+    """The average ``s`` (a :class:`GravityAverage`'s fields) with the sample ``a`` taken at
+    ``t`` (module docstring), ``rot`` the body rotation since the last sample (quaternion
+    tuple), ``v_turn`` and ``v_comp`` its turn-term speed and compensation airspeed, ``tau`` the
+    average's time constant: the new fields. Plain float arithmetic, also compiled into
+    :mod:`polnav.filter.propagation`."""
+    ax, ay, az = a
+    W0, m0, s2, t_last, t_next, wb, fast, v2, ve, vc = s
+    ds = max(t - t_last, 0.0)
+    c = math.exp(-ds / tau)
+    # turn the averages into the body frame of now; the mean bias-corrected rate since the last
+    # sample joins the rate average
+    rot = normalize_s(rot)
+    Rt = inverse_matrix_s(rot)
+    mx, my, mz = matvec_s(Rt, m0)
+    fast = matvec_s(Rt, fast)
+    ux, uy, uz = matvec_s(Rt, wb)
+    rx, ry, rz = log_s(rot)
+    k = (1.0 - c) / ds if ds > 0 else 0.0
+    wb = (c * ux + k * rx, c * uy + k * ry, c * uz + k * rz)
+    W = c * W0 + (1.0 - c)
+    k = (1.0 - c) / W
+    # the fast average (vibration removed) and the raw spread about it
+    cf = math.exp(-ds / FAST_TAU_S)
+    ex, ey, ez = ax - fast[0], ay - fast[1], az - fast[2]
+    fast = (fast[0] + (1.0 - cf) * ex, fast[1] + (1.0 - cf) * ey, fast[2] + (1.0 - cf) * ez)
+    v2 = c * v2 + (1.0 - c) * (ex * ex + ey * ey + ez * ez) * ds / (2.0 * tau)
+    dx, dy, dz = ax - mx, ay - my, az - mz
+    mx, my, mz = mx + k * dx, my + k * dy, mz + k * dz
+    dx, dy, dz = fast[0] - mx, fast[1] - my, fast[2] - mz
+    s2 = c * s2 + (1.0 - c) * (dx * dx + dy * dy + dz * dz)
+    ve, vc = ve + k * (v_turn - ve), vc + k * (v_comp - vc)
+    return W, (mx, my, mz), s2, t, t_next, wb, fast, v2, ve, vc
+
+
 class GravityAverager:
     """The inertial mode's average: :attr:`state` (a :class:`GravityAverage`, ``None`` before
     the first sample) and :attr:`rot`, the body rotation since the last sample (quaternion
@@ -122,39 +168,13 @@ class GravityAverager:
         """Add the sample ``a`` (body, now, compensated) taken at ``t``; ``rate0``: the
         bias-corrected rate, used when the average starts; ``v_turn``, ``v_comp``: the
         sample's turn-term speed and compensation airspeed. Returns the new state."""
-        ax, ay, az = a
-        tau = self.cfg.gravity_tau_s
         s = self.state
         if s is None:
+            ax, ay, az = a
             new = GravityAverage(1.0, (ax, ay, az), 0.0, t, t + self.cfg.gravity_fuse_every, rate0,
                                  (ax, ay, az), 0.0, v_turn, v_comp)
         else:
-            W0, m0, s2, t_last, t_next, wb, fast, v2, ve, vc = s
-            ds = max(t - t_last, 0.0)
-            c = math.exp(-ds / tau)
-            # turn the averages into the body frame of now; the mean bias-corrected rate since
-            # the last sample joins the rate average
-            rot = normalize_s(self.rot)
-            Rt = inverse_matrix_s(rot)
-            mx, my, mz = matvec_s(Rt, m0)
-            fast = matvec_s(Rt, fast)
-            ux, uy, uz = matvec_s(Rt, wb)
-            rx, ry, rz = log_s(rot)
-            k = (1.0 - c) / ds if ds > 0 else 0.0
-            wb = (c * ux + k * rx, c * uy + k * ry, c * uz + k * rz)
-            W = c * W0 + (1.0 - c)
-            k = (1.0 - c) / W
-            # the fast average (vibration removed) and the raw spread about it
-            cf = math.exp(-ds / FAST_TAU_S)
-            ex, ey, ez = ax - fast[0], ay - fast[1], az - fast[2]
-            fast = (fast[0] + (1.0 - cf) * ex, fast[1] + (1.0 - cf) * ey, fast[2] + (1.0 - cf) * ez)
-            v2 = c * v2 + (1.0 - c) * (ex * ex + ey * ey + ez * ez) * ds / (2.0 * tau)
-            dx, dy, dz = ax - mx, ay - my, az - mz
-            mx, my, mz = mx + k * dx, my + k * dy, mz + k * dz
-            dx, dy, dz = fast[0] - mx, fast[1] - my, fast[2] - mz
-            s2 = c * s2 + (1.0 - c) * (dx * dx + dy * dy + dz * dz)
-            ve, vc = ve + k * (v_turn - ve), vc + k * (v_comp - vc)
-            new = GravityAverage(W, (mx, my, mz), s2, t, t_next, wb, fast, v2, ve, vc)
+            new = GravityAverage(*average_step(s, self.rot, a, t, v_turn, v_comp, self.cfg.gravity_tau_s))
         self.state = new
         self.rot = _Q_ID
         return new

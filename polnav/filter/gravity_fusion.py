@@ -100,16 +100,22 @@ class GravityFusion:
         grav.add((ax, ay, az), t, rate0, v_turn, v_comp)
         if not self._replaying:
             self._health["gravity_samples"] += 1
-        accepted = False
-        if grav.due(t):
-            comp = centripetal(cfg, 0.0, self._last_gyro, be.b, be.c, be.P)[2] if grav.state.v_comp > 0 else 0.0
-            res = grav.variance(be.P[3:6, 3:6], comp)
-            if res is None:
-                if not self._replaying:
-                    self._health["gravity_skipped"] += 1
-            else:
-                m = gravity_model(np.array(grav.state.mean), math.sqrt(res[0]))
-                self._last_down = (t, m.m)
-                accepted = self._fuse_now("gravity", m, record=False)
+        accepted = self._fuse_average(t)
         self._push_event(t, ("acc", a, V))
         return accepted
+
+    def _fuse_average(self, t: float) -> bool:
+        """Inertial mode: fuse the average's direction if it is due at ``t`` (now; the next
+        fusion is then scheduled). Returns whether a fusion happened and was accepted."""
+        cfg, be, grav = self.config, self._be, self._grav
+        if not grav.due(t):
+            return False
+        comp = centripetal(cfg, 0.0, self._last_gyro, be.b, be.c, be.P)[2] if grav.state.v_comp > 0 else 0.0
+        res = grav.variance(be.P[3:6, 3:6], comp)
+        if res is None:
+            if not self._replaying:
+                self._health["gravity_skipped"] += 1
+            return False
+        m = gravity_model(np.array(grav.state.mean), math.sqrt(res[0]))
+        self._last_down = (t, m.m)
+        return self._fuse_now("gravity", m, record=False)

@@ -25,6 +25,8 @@ from polnav.filter.quaternion import euler_zyx_s
 
 __all__ = ["FilterHistory"]
 
+_NAN3 = [float("nan")] * 3
+
 
 class FilterHistory:
     """Rows appended by :class:`polnav.filter.AttitudeFilter`; read them with :meth:`to_arrays`
@@ -76,16 +78,12 @@ class FilterHistory:
 
     def record_innovation(self, t: float, kind: str, y, S, nis: float, test_ratio: float, accepted: bool) -> None:
         r = self._rows
-        y = np.asarray(y, dtype=np.float64).ravel()
-        S = np.atleast_2d(np.asarray(S, dtype=np.float64))
-        pad = np.full(3, np.nan)
-        pad[: y.size] = y
-        var = np.full(3, np.nan)
-        var[: y.size] = np.diag(S)
+        y = np.ravel(y).tolist()
+        pad = _NAN3[: 3 - len(y)]
         r["innov_t"].append(t)
         r["innov_kind"].append(kind)
-        r["innov"].append(pad)
-        r["innov_var"].append(var)
+        r["innov"].append(y + pad)
+        r["innov_var"].append(np.diagonal(np.atleast_2d(S)).tolist() + pad)
         r["nis"].append(nis)
         r["test_ratio"].append(test_ratio)
         r["accepted"].append(bool(accepted))

@@ -1,17 +1,22 @@
 """The propagation of a run of gyro samples in one compiled call (numba): the EKF's and the
 UKF's predict (:mod:`polnav.filter.ekf`, :mod:`polnav.filter.ukf`, whose docstrings give the
 equations), sample after sample with the same arithmetic, the covariance by the same formulas
-in another summation order (docs/filter.md: the two paths agree to rounding).
+in another summation order (docs/filter.md: the two paths agree to rounding), with the inertial
+gravity average's samples (:func:`polnav.filter.gravity.average_step`) in between.
 
 Both kernels propagate the state ``x = [q (4), b (3), c (9), rot (4), w (3)]`` (written in
 place: the nominal state, a quaternion ``rot`` that every step's rotation ``Exp(w dt)`` is
 multiplied into, the corrected rate ``w`` of the last step) and its covariance ``P`` (in place
-too) from ``t0`` through the samples ``ts`` (k,) after ``t0`` and ``ws`` (k, 3), with
-the noise ``[gyro_noise^2, gyro_bias_walk^2, gyro_scale_sigma, Q_CC per second]``. They record
-the states after the samples ``first, first + every, ...`` into ``rows_x`` (m, 19) ``[q, b, c,
-roll, pitch, yaw]`` (rad, :func:`~polnav.filter.quaternion.euler_zyx_s`) and ``rows_P``
-(m, n, n), and return the number of samples propagated and of rows recorded: all of them but
-for the UKF, which stops before a sample whose covariance it cannot factor.
+too) from ``t0`` through the samples ``ts`` (k,) after ``t0`` and ``ws`` (k, 3), with the noise
+``[gyro_noise^2, gyro_bias_walk^2, gyro_scale_sigma, Q_CC per second]``. They record the states
+after the samples ``first, first + every, ...`` into ``rows_x`` (m, 19) ``[q, b, c, roll, pitch,
+yaw]`` (rad, :func:`~polnav.filter.quaternion.euler_zyx_s`) and ``rows_P`` (m, n, n)
+(:func:`polnav.filter.backend.rows_for`). After the
+samples ``acc_at`` (increasing indices) the accelerometer samples ``acc`` join the average ``g``
+(:func:`_gravity_samples`; ``rot`` is the rotation since its last sample). They return the
+number of samples propagated, of rows recorded and of accelerometer samples taken: all of them
+but for a stop after a sample that makes the average due for a fusion, and, in the UKF, before a
+sample whose covariance it cannot factor.
 
 Compiled on first use and cached by numba beside this file. numba's cache sees changes to this
 file only, not to the functions compiled from others (:data:`COMPILED_FROM`):
@@ -22,17 +27,28 @@ changes this file and renews the cache.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit
 
+from polnav.filter.gravity import average_step
 from polnav.filter.imu_noise import q_diagonals
-from polnav.filter.quaternion import conjugate_s, euler_zyx_s, exp_s, inverse_matrix_s, log_s, mul_s, normalize_s
+from polnav.filter.quaternion import (
+    conjugate_s,
+    euler_zyx_s,
+    exp_s,
+    inverse_matrix_s,
+    log_s,
+    matvec_s,
+    mul_s,
+    normalize_s,
+)
 
-__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "rows_for", "ukf_run"]
+__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ukf_run"]
 
 #: sha256 of the source of the functions below compiled from other modules, in their order
-DEPENDENCIES = "ae47c7d3cedeb1f041e32b80f61863511a6a757640797a31a6dc84f0dc66f2ec"
+DEPENDENCIES = "368a18806e951acc1036d514f9045c604a0cdc9db327fce185b76a7bb52c53d9"
 
 _exp = njit(exp_s, cache=True)
 _log = njit(log_s, cache=True)
@@ -42,8 +58,19 @@ _conjugate = njit(conjugate_s, cache=True)
 _inverse_matrix = njit(inverse_matrix_s, cache=True)
 _q_diagonals = njit(q_diagonals, cache=True)
 _euler = njit(euler_zyx_s, cache=True)
+_matvec = njit(matvec_s, cache=True)
+
+
+def _with(fn, **helpers):
+    """``fn`` with the module functions it calls replaced by ``helpers``, their compiled forms."""
+    return types.FunctionType(fn.__code__, {**fn.__globals__, **helpers}, fn.__name__, fn.__defaults__, fn.__closure__)
+
+
+_average_step = njit(_with(average_step, normalize_s=_normalize, inverse_matrix_s=_inverse_matrix, matvec_s=_matvec,
+                           log_s=_log), cache=True)
 #: what the kernels compile from other modules (:data:`DEPENDENCIES`)
-COMPILED_FROM = (exp_s, log_s, mul_s, normalize_s, conjugate_s, inverse_matrix_s, q_diagonals, euler_zyx_s)
+COMPILED_FROM = (exp_s, log_s, mul_s, normalize_s, conjugate_s, inverse_matrix_s, matvec_s, q_diagonals, euler_zyx_s,
+                 average_step)
 
 
 @njit(cache=True)
@@ -63,12 +90,6 @@ def check_run(ts, ws, max_rate):
     return out
 
 
-def rows_for(k: int, first: int, every: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Empty ``rows_x``, ``rows_P`` for the samples ``first, first + every, ...`` of ``k``."""
-    m = 0 if every <= 0 or first >= k else (k - 1 - first) // every + 1
-    return np.empty((m, 19)), np.empty((m, n, n))
-
-
 @njit(cache=True)
 def _record(rows_x, rows_P, r, q, b, c, P):
     row = rows_x[r]
@@ -86,6 +107,33 @@ def _record(rows_x, rows_P, r, q, b, c, P):
 
 
 @njit(cache=True)
+def _gravity_samples(g, rot, t, s, acc_at, acc, e, gpar, gout):
+    """The inertial gravity average's samples ``acc[e:]`` that come after the sample ``s`` (at
+    ``t``; ``acc_at`` their sample indices) into the average ``g`` (a ``GravityAverage``'s
+    fields, flat), ``rot`` the body rotation since its last sample; ``gpar = [tau, v_turn]``.
+    A zero sample is skipped. Counts in ``gout``: ``[samples added, skipped, due]``. Returns
+    ``(rot, e, due)``, stopping after a sample that makes the average due for a fusion."""
+    while e < acc_at.shape[0] and acc_at[e] == s:
+        ax, ay, az = acc[e, 0], acc[e, 1], acc[e, 2]
+        e += 1
+        if ax * ax + ay * ay + az * az == 0.0:
+            gout[1] += 1
+            continue
+        state = (g[0], (g[1], g[2], g[3]), g[4], g[5], g[6], (g[7], g[8], g[9]), (g[10], g[11], g[12]), g[13], g[14],
+                 g[15])
+        W, m, s2, t_last, t_next, wb, fast, v2, ve, vc = _average_step(state, rot, (ax, ay, az), t, gpar[1], 0.0,
+                                                                       gpar[0])
+        g[0], g[1], g[2], g[3], g[4], g[5], g[6] = W, m[0], m[1], m[2], s2, t_last, t_next
+        g[7], g[8], g[9], g[10], g[11], g[12], g[13], g[14], g[15] = wb[0], wb[1], wb[2], fast[0], fast[1], fast[2], v2, ve, vc
+        rot = (1.0, 0.0, 0.0, 0.0)
+        gout[0] += 1
+        if t >= t_next - 1e-9:
+            gout[2] = 1
+            return rot, e, True
+    return rot, e, False
+
+
+@njit(cache=True)
 def _add_q(P, qtt, qtb, qbb, qcc):
     for i in range(3):
         P[i, i] += qtt
@@ -98,20 +146,21 @@ def _add_q(P, qtt, qtb, qbb, qcc):
 
 @njit(cache=True)
 def _transition(P, M, A, B):
-    """``P <- Phi P Phi.T`` in place for ``Phi = [[M], [0, I]]`` (``A``, ``B``: work arrays)."""
+    """``P <- Phi P Phi.T`` in place for ``Phi = [[M], [0, I]]`` (``A``, ``B``: work arrays; the
+    sums over ``k`` in order, with the independent sums innermost, where they vectorize)."""
     n = P.shape[0]
+    A.fill(0.0)
+    B.fill(0.0)
     for i in range(3):
-        for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += M[i, k] * P[k, j]
-            A[i, j] = acc
-    for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for k in range(n):
-                acc += A[i, k] * M[j, k]
-            B[i, j] = acc
+        for k in range(n):
+            m = M[i, k]
+            for j in range(n):
+                A[i, j] += m * P[k, j]
+    for k in range(n):
+        for i in range(3):
+            a = A[i, k]
+            for j in range(3):
+                B[i, j] += a * M[j, k]
     for i in range(3):
         for j in range(3, n):
             P[i, j] = A[i, j]
@@ -121,7 +170,7 @@ def _transition(P, M, A, B):
 
 
 @njit(cache=True)
-def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P):
+def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, acc, gpar, gout):
     """The EKF's propagation (module docstring): ``P <- Phi P Phi.T + Q`` with ``Phi = [[M],
     [0, I]]``, ``M`` its attitude rows, as ``P[:3, :3] = M P M.T``, ``P[:3, 3:] = (M P)[:, 3:]``."""
     n = P.shape[0]
@@ -137,7 +186,8 @@ def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P):
     B = np.empty((3, 3))
     t_prev = t0
     wx = wy = wz = 0.0
-    r = 0
+    r = e = 0
+    done = k
     for s in range(k):
         dt = ts[s] - t_prev
         t_prev = ts[s]
@@ -171,10 +221,15 @@ def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P):
         if r < rows_x.shape[0] and s == first + r * every:
             _record(rows_x, rows_P, r, q, b, c, P)
             r += 1
+        if e < acc_at.shape[0] and acc_at[e] == s:
+            rot, e, due = _gravity_samples(g, rot, ts[s], s, acc_at, acc, e, gpar, gout)
+            if due:
+                done = s + 1
+                break
     x[0], x[1], x[2], x[3] = q
     x[16], x[17], x[18], x[19] = rot
     x[20], x[21], x[22] = wx, wy, wz
-    return k, r
+    return done, r, e
 
 
 @njit(cache=True)
@@ -201,7 +256,7 @@ def _cholesky(a, P, L):
 
 
 @njit(cache=True)
-def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, Wm, Wc, lam_n):
+def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, acc, gpar, gout, Wm, Wc, lam_n):
     """The UKF's propagation (module docstring): Merwe's points ``0, +-col_j(L)`` of ``L L.T =
     lam_n P`` (``lam_n = alpha^2 (n + kappa)``), the process model of each point, the unscented
     transform with weights ``Wm``, ``Wc`` and the rotation part of the residuals wrapped, then the
@@ -218,7 +273,7 @@ def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, Wm, Wc, lam_n
     sig = np.empty((npts, n))
     mean = np.empty(n)
     t_prev = t0
-    r = 0
+    r = e = 0
     done = k
     for s in range(k):
         if not _cholesky(lam_n, P, L):
@@ -255,13 +310,12 @@ def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, Wm, Wc, lam_n
                 vx = cx + (c[0] + sig[i, 6]) * cx + (c[1] + sig[i, 7]) * cy + (c[2] + sig[i, 8]) * cz
                 vy = cy + (c[3] + sig[i, 9]) * cx + (c[4] + sig[i, 10]) * cy + (c[5] + sig[i, 11]) * cz
                 vz = cz + (c[6] + sig[i, 12]) * cx + (c[7] + sig[i, 13]) * cy + (c[8] + sig[i, 14]) * cz
-            e = _log(_mul(_mul(dq_conj, _exp(sig[i, 0], sig[i, 1], sig[i, 2])), _exp(vx * dt, vy * dt, vz * dt)))
-            sig[i, 0], sig[i, 1], sig[i, 2] = e
-        for j in range(n):
-            acc = 0.0
-            for i in range(npts):
-                acc += Wm[i] * sig[i, j]
-            mean[j] = acc
+            sig[i, 0], sig[i, 1], sig[i, 2] = _log(_mul(_mul(dq_conj, _exp(sig[i, 0], sig[i, 1], sig[i, 2])),
+                                                        _exp(vx * dt, vy * dt, vz * dt)))
+        mean.fill(0.0)
+        for i in range(npts):
+            for j in range(n):
+                mean[j] += Wm[i] * sig[i, j]
         for i in range(npts):
             for j in range(n):
                 sig[i, j] -= mean[j]
@@ -271,13 +325,15 @@ def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, Wm, Wc, lam_n
                 sig[i, 0] *= f
                 sig[i, 1] *= f
                 sig[i, 2] *= f
+        P.fill(0.0)
+        for i in range(npts):
+            for a in range(n):
+                wa = Wc[i] * sig[i, a]
+                for j in range(a + 1):
+                    P[a, j] += wa * sig[i, j]
         for a in range(n):
-            for j in range(a + 1):
-                acc = 0.0
-                for i in range(npts):
-                    acc += Wc[i] * sig[i, a] * sig[i, j]
-                P[a, j] = acc
-                P[j, a] = acc
+            for j in range(a):
+                P[j, a] = P[a, j]
         qtt, qtb, qbb = _q_diagonals(g2, b2, sw, dt)
         _add_q(P, qtt, qtb, qbb, qcc)
         q = _normalize(_mul(q, dq))
@@ -292,6 +348,11 @@ def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, Wm, Wc, lam_n
         if r < rows_x.shape[0] and s == first + r * every:
             _record(rows_x, rows_P, r, q, b, c, P)
             r += 1
+        if e < acc_at.shape[0] and acc_at[e] == s:
+            rot, e, due = _gravity_samples(g, rot, ts[s], s, acc_at, acc, e, gpar, gout)
+            if due:
+                done = s + 1
+                break
     x[0], x[1], x[2], x[3] = q
     x[16], x[17], x[18], x[19] = rot
-    return done, r
+    return done, r, e

@@ -36,7 +36,8 @@ import math
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from polnav.filter.backend import NominalState, corrected_rate_s, inv_small, kernels
+from polnav.filter.backend import NominalState, corrected_rate_s, inv_small
+from polnav.filter.compiled import kernels
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.quaternion import conjugate_s, exp_s, mul_s, normalize_s
 
@@ -288,29 +289,12 @@ class UsqueUKF(NominalState):
         self._inject()
         return dq
 
-    def predict_block(self, t0: float, ts: np.ndarray, ws: np.ndarray, rot: tuple, first: int,
-                      every: int) -> tuple[tuple, np.ndarray, np.ndarray]:
-        """:meth:`predict` from ``t0`` over the samples ``ws`` (k, 3) at the times ``ts`` (k,),
-        compiled (:func:`polnav.filter.propagation.ukf_run`); from a covariance it cannot factor
-        on, sample by sample here (:func:`robust_sqrt`). Returns ``rot`` times every step's
-        rotation and the rows of the states after the samples ``first, first + every, ...``
-        (none with ``every = 0``) as the kernel records them."""
+    def run(self, x: np.ndarray, P: np.ndarray, t0: float, ts: np.ndarray, ws: np.ndarray, rows: tuple,
+            gravity: tuple) -> tuple[int, int, int]:
+        """:func:`polnav.filter.propagation.ukf_run` (see :meth:`NominalState.predict_block`): it
+        stops before a sample whose covariance it cannot factor (:func:`robust_sqrt` takes it)."""
         pts = self.points
-        x, P = self.vector(rot), self.kf.P.copy()
-        kern = kernels()
-        rows_x, rows_P = kern.rows_for(ts.size, first, every, self.n)
-        done, r = kern.ukf_run(x, P, t0, ts, ws, self._noise, first, every, rows_x, rows_P, pts.Wm, pts.Wc,
-                               self._lam_n)
-        rot = self.set_vector(x, P)
-        if done == ts.size:
-            return rot, rows_x, rows_P
-        n = self.n
-        rows = list(zip(rows_x[:r], rows_P[:r]))
-        for s in range(done, ts.size):
-            rot = mul_s(rot, self.predict(ws[s], float(ts[s]) - (t0 if s == 0 else float(ts[s - 1]))))
-            if every > 0 and s >= first and (s - first) % every == 0:
-                rows.append((self.row(), self.kf.P))
-        return rot, np.array([x for x, _ in rows]).reshape(-1, 19), np.array([P for _, P in rows]).reshape(-1, n, n)
+        return kernels().ukf_run(x, P, t0, ts, ws, self._noise, *rows, *gravity, pts.Wm, pts.Wc, self._lam_n)
 
     # -- update -----------------------------------------------------------------------------
     def update(self, model, R=None):

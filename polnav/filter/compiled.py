@@ -1,0 +1,20 @@
+"""The filter's compiled kernels (:mod:`polnav.filter.propagation`), imported on first use:
+numba takes as long to import as the rest of the filter."""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+__all__ = ["kernels"]
+
+_KERNELS: ModuleType | None = None
+
+
+def kernels() -> ModuleType:
+    """:mod:`polnav.filter.propagation`, imported on the first call."""
+    global _KERNELS
+    if _KERNELS is None:
+        import polnav.filter.propagation as propagation
+
+        _KERNELS = propagation
+    return _KERNELS
