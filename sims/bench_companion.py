@@ -39,7 +39,7 @@ _YAW_DEG = 30.0
 
 
 def _flight(duration_s: float):
-    return simulate_flight(duration_s, 400.0, seed=0, level_start_s=duration_s, initial_yaw_deg=_YAW_DEG)
+    return simulate_flight(duration_s, 400.0, seed=0, max_bank_deg=0.0, max_pitch_deg=0.0, initial_yaw_deg=_YAW_DEG)
 
 
 def _serve(flavour: str, port: int, duration_s: float, out) -> None:

@@ -52,7 +52,7 @@ from polnav.pipeline import CompassStage, FrameEvent, ImuSample, Pipeline
 from polnav.replay.compare import euler_sigma_deg
 from polnav.replay.sources import pattern_image
 
-__all__ = ["BETWEEN_FIXES_HZ", "FIX_VALID_S", "MAX_IMU_GAP_S", "SENT_TIME_SIGMA_S", "SEND_KINDS", "STATE_AGE_MS", "Companion", "CompanionOptions"]
+__all__ = ["BETWEEN_FIXES_HZ", "FIX_VALID_S", "MAX_FIX_AGE_S", "MAX_IMU_GAP_S", "SENT_TIME_SIGMA_S", "SEND_KINDS", "STATE_AGE_MS", "Companion", "CompanionOptions"]
 
 SEND_KINDS = ("odometry", "gps-input")
 #: an IMU gap (s, sample time) beyond which the filter starts again rather than bridge it
@@ -74,6 +74,9 @@ FIX_VALID_S = 1.0
 #: rounding and its clock mapping's jitter (ArduPilot's minimum-lag jitter correction, PX4's arrival
 #: time before its TIMESYNC has converged); times the body rate, part of the sigma sent
 SENT_TIME_SIGMA_S = 0.01
+#: how late (s) a fix may reach the filter and still be fused at its exposure: the compass takes
+#: about 0.5 s on a 1224x1024 frame here (the filter's default, 0.3 s, is for a replay's model)
+MAX_FIX_AGE_S = 1.0
 #: gravity updates per second (accelerometer samples averaged in blocks to this rate)
 GRAVITY_RATE_HZ = 50.0
 _STATUS_PREFIX = "polnav: "
@@ -193,7 +196,7 @@ class Companion:
     # -- sessions ------------------------------------------------------------------------------
     def _new_session(self, why: str | None) -> None:
         """A new filter: nothing of the previous one carries over (module docstring)."""
-        self.filter = AttitudeFilter(self.options.kind)
+        self.filter = AttitudeFilter(self.options.kind, max_delay_s=MAX_FIX_AGE_S)
         every = max(1, round(self.options.imu_rate_hz / GRAVITY_RATE_HZ))
         self.pipeline = Pipeline(self.filter, gravity_every=every)
         self._session_no += 1
