@@ -59,14 +59,19 @@ MAX_AHEAD_S = 0.1
 #: A gyro sample beyond this (rad/s, per axis; MEMS gyros saturate near 35) is refused.
 MAX_RATE_RAD_S = 1000.0
 
+#: predict_block's refusals, by propagation.check_run's code
+_REFUSED = {-1: f"gyro_rad_s reaches {{top:.3g}} rad/s, beyond {MAX_RATE_RAD_S:g} (or is not a number): not body rates",
+            -2: "t must be finite",
+            -3: "acc_at must be increasing indices of the {k} samples",
+            -4: "acc_m_s2 must be finite"}
 _NO_AT = np.zeros(0, dtype=np.int64)
 _NO_ACC = np.zeros((0, 3))
 _NO_AVERAGE = np.zeros(16)
 
 
-def _gravity_samples(acc_at, acc_m_s2, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`AttitudeFilter.predict_block`'s accelerometer samples, checked: increasing sample
-    indices in ``[0, k)`` (int64) and finite rows (m, 3)."""
+def _gravity_samples(acc_at, acc_m_s2) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`AttitudeFilter.predict_block`'s accelerometer samples as int64 indices (m,) and
+    float64 rows (m, 3) (their values are checked with the run's)."""
     if acc_at is None and acc_m_s2 is None:
         return _NO_AT, _NO_ACC
     if acc_at is None or acc_m_s2 is None:
@@ -77,9 +82,7 @@ def _gravity_samples(acc_at, acc_m_s2, k: int) -> tuple[np.ndarray, np.ndarray]:
     if at.shape != (m,) or (m and at.dtype.kind not in "iu") or acc.shape != (m, 3):
         raise PolnavError(f"predict_block needs acc_at (m,) sample indices and acc_m_s2 (m, 3), got shapes {at.shape} "
                           f"and {acc.shape}")
-    if m and (at[0] < 0 or at[-1] >= k or np.any(np.diff(at) <= 0) or not np.all(np.isfinite(acc))):
-        raise PolnavError(f"acc_at must be increasing indices of the {k} samples and acc_m_s2 finite")
-    return at.astype(np.int64), acc
+    return (at if at.dtype == np.int64 else at.astype(np.int64)), acc
 
 
 class AttitudeFilter(GravityFusion):
@@ -258,15 +261,12 @@ class AttitudeFilter(GravityFusion):
         k = ts.size
         if ts.shape != (k,) or ws.shape != (k, 3):
             raise PolnavError(f"predict_block needs t (k,) and gyro_rad_s (k, 3), got shapes {ts.shape} and {ws.shape}")
-        at, acc = _gravity_samples(acc_at, acc_m_s2, k)
-        if k == 0:
+        at, acc = _gravity_samples(acc_at, acc_m_s2)
+        if k == 0 and at.size == 0:
             return
-        status = kernels().check_run(ts, ws, MAX_RATE_RAD_S)
-        if status == -1:
-            raise PolnavError(f"gyro_rad_s reaches {float(np.abs(ws).max()):.3g} rad/s, beyond {MAX_RATE_RAD_S:g} "
-                              "(or is not a number): not body rates")
-        if status == -2:
-            raise PolnavError("t must be finite")
+        status = kernels().check_run(ts, ws, MAX_RATE_RAD_S, at, acc)
+        if status < 0:
+            raise PolnavError(_REFUSED[status].format(top=float(np.abs(ws).max()) if k else 0.0, k=k))
         i = e = 0  # sample by sample: before the start, times that do not increase, the first sample
         # after a start without a time and those not after now
         while i < k and (status == 1 or not self.initialized or self._t is None or ts[i] <= self._t):

@@ -74,10 +74,11 @@ COMPILED_FROM = (exp_s, log_s, mul_s, normalize_s, conjugate_s, inverse_matrix_s
 
 
 @njit(cache=True)
-def check_run(ts, ws, max_rate):
-    """0 for finite times ``ts`` (k,), strictly increasing, and rates ``ws`` (k, 3) within
-    ``max_rate`` per axis; 1 for such times that do not increase; -1 for a rate beyond (or not a
-    number), -2 for a time not finite."""
+def check_run(ts, ws, max_rate, at, acc):
+    """0 for finite times ``ts`` (k,), strictly increasing, rates ``ws`` (k, 3) within
+    ``max_rate`` per axis and accelerometer samples ``acc`` (m, 3) finite after the samples
+    ``at`` (m,), increasing indices; 1 for such times that do not increase; -1 for a rate beyond
+    (or not a number), -2 for a time not finite, -3 for bad indices, -4 for a sample not finite."""
     out = 0
     for s in range(ts.shape[0]):
         for j in range(3):
@@ -87,6 +88,12 @@ def check_run(ts, ws, max_rate):
             return -2
         if s > 0 and not ts[s] > ts[s - 1]:
             out = 1
+    for e in range(at.shape[0]):
+        if at[e] < 0 or at[e] >= ts.shape[0] or (e > 0 and at[e] <= at[e - 1]):
+            return -3
+        for j in range(3):
+            if not math.isfinite(acc[e, j]):
+                return -4
     return out
 
 
