@@ -19,9 +19,9 @@ but for a stop after a sample that makes the average due for a fusion, and, in t
 sample whose covariance it cannot factor.
 
 Compiled on first use and cached by numba beside this file. numba's cache sees changes to this
-file only, not to the functions compiled from others (:data:`COMPILED_FROM`):
-:data:`DEPENDENCIES` is the digest of their source (a test checks it), so that a change there
-changes this file and renews the cache.
+file only, not to the functions compiled from others (:data:`COMPILED_FROM`, not cached on their
+own: compiled into the kernels that call them): :data:`DEPENDENCIES` is the digest of their
+source (a test checks it), so that a change there changes this file and renews the cache.
 """
 
 from __future__ import annotations
@@ -50,15 +50,15 @@ __all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ukf_run"]
 #: sha256 of the source of the functions below compiled from other modules, in their order
 DEPENDENCIES = "368a18806e951acc1036d514f9045c604a0cdc9db327fce185b76a7bb52c53d9"
 
-_exp = njit(exp_s, cache=True)
-_log = njit(log_s, cache=True)
-_mul = njit(mul_s, cache=True)
-_normalize = njit(normalize_s, cache=True)
-_conjugate = njit(conjugate_s, cache=True)
-_inverse_matrix = njit(inverse_matrix_s, cache=True)
-_q_diagonals = njit(q_diagonals, cache=True)
-_euler = njit(euler_zyx_s, cache=True)
-_matvec = njit(matvec_s, cache=True)
+_exp = njit(exp_s)
+_log = njit(log_s)
+_mul = njit(mul_s)
+_normalize = njit(normalize_s)
+_conjugate = njit(conjugate_s)
+_inverse_matrix = njit(inverse_matrix_s)
+_q_diagonals = njit(q_diagonals)
+_euler = njit(euler_zyx_s)
+_matvec = njit(matvec_s)
 
 
 def _with(fn, **helpers):
@@ -67,7 +67,7 @@ def _with(fn, **helpers):
 
 
 _average_step = njit(_with(average_step, normalize_s=_normalize, inverse_matrix_s=_inverse_matrix, matvec_s=_matvec,
-                           log_s=_log), cache=True)
+                           log_s=_log))
 #: what the kernels compile from other modules (:data:`DEPENDENCIES`)
 COMPILED_FROM = (exp_s, log_s, mul_s, normalize_s, conjugate_s, inverse_matrix_s, matvec_s, q_diagonals, euler_zyx_s,
                  average_step)
