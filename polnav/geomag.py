@@ -117,8 +117,9 @@ def mag_heading_rad(field_body_ut: ArrayLike, roll_rad: ArrayLike, pitch_rad: Ar
     mx, my, mz = m[..., 0], m[..., 1], m[..., 2]
     level_x = cp * mx + sp * (sr * my + cr * mz)
     level_y = cr * my - sr * mz
-    heading = np.arctan2(-level_y, level_x) + dec
-    return np.pi - np.mod(np.pi - heading, 2.0 * np.pi)
+    heading = np.pi - np.mod(np.pi - (np.arctan2(-level_y, level_x) + dec), 2.0 * np.pi)
+    # np.mod of a tiny negative is 2 pi in floating point: the one value that lands on -pi
+    return np.where(heading <= -np.pi, heading + 2.0 * np.pi, heading)
 
 
 def mag_heading_sigma_rad(field_noise_ut: ArrayLike, horizontal_field_ut: ArrayLike) -> NDArray[np.float64]:
