@@ -189,11 +189,11 @@ def test_run_filter_in_compiled_runs_is_the_filter_sample_by_sample(kind, sensit
     assert_same_run(block, per_sample)
 
 
-@pytest.mark.parametrize("block_size", [1, 7, 10_000])
-def test_imu_blocks_are_the_imu_samples(block_size):
+@pytest.mark.parametrize("block_size, mode", [(1, "block"), (7, "block"), (10_000, "block"), (64, "inertial")])
+def test_imu_blocks_are_the_imu_samples(block_size, mode):
     """Blocks of any size (merged with frames and observations by arrival) give the filter what
-    the samples one by one give it: block-mode gravity with an airspeed (its compensation
-    replayed from the delay buffer), frames through the compass."""
+    the samples one by one give it: gravity with an airspeed (its compensation replayed from
+    the delay buffer), frames through the compass."""
     fl = simulate_flight(4.0, 200.0, seed=6)
     speed = 15.0 + np.sin(fl.t)
     sun = list(sun_observations(fl, 5.0, seed=7, latency_s=0.05))
@@ -201,7 +201,7 @@ def test_imu_blocks_are_the_imu_samples(block_size):
     by_t = {o.t: o for o in sun}
 
     def run(imu):
-        f = AttitudeFilter("ekf", gravity_mode="block", history_every=3)
+        f = AttitudeFilter("ekf", gravity_mode=mode, history_every=3)
         pipe = Pipeline(f, compass=lambda ev: [by_t[ev.t]], gravity_every=5)
         return pipe.run(imu, sun[0::2], frames), pipe.counts
 

@@ -267,8 +267,9 @@ class AttitudeFilter(GravityFusion):
         status = kernels().check_run(ts, ws, MAX_RATE_RAD_S, at, acc)
         if status < 0:
             raise PolnavError(_REFUSED[status].format(top=float(np.abs(ws).max()) if k else 0.0, k=k))
-        i = e = 0  # sample by sample: before the start, times that do not increase, the first sample
-        # after a start without a time and those not after now
+        # sample by sample: before the start, times that do not increase, the first sample after a
+        # start without a time, samples not after now
+        i = e = 0
         while i < k and (status == 1 or not self.initialized or self._t is None or ts[i] <= self._t):
             self.predict(ws[i], float(ts[i]))
             if e < at.size and at[e] == i:
@@ -298,11 +299,11 @@ class AttitudeFilter(GravityFusion):
     def _propagate_run(self, ts: np.ndarray, ws: np.ndarray, at: np.ndarray, acc: np.ndarray, first: int = 0,
                        every: int = 0) -> None:
         """Propagate through the samples ``ws`` at ``ts`` (increasing, after now) with the
-        inertial average's samples ``acc`` after the samples ``at`` (its started, no airspeed),
-        compiled; the average's fusions when due, and the UKF's samples whose covariance it
-        cannot factor, here between the compiled stretches, each stretch one delay-buffer event
-        ``("gyros", ts, ws, at, acc)``. With ``every > 0`` a history row after the samples
-        ``first, first + every, ...``."""
+        inertial average's samples ``acc`` after the samples ``at`` (the average started, no
+        airspeed), compiled; the average's fusions when due, and the UKF's samples whose
+        covariance it cannot factor, here between the compiled stretches, each stretch one
+        delay-buffer event ``("gyros", ts, ws, at, acc)``. With ``every > 0`` a history row
+        after the samples ``first, first + every, ...``."""
         grav, h, k = self._grav, self._health, ts.size
         i = e = 0
         while i < k:
@@ -338,6 +339,7 @@ class AttitudeFilter(GravityFusion):
                     self._acc_step(acc[e])
                     e += 1
                 i += 1
+
     def _propagate(self, w: np.ndarray, t: float) -> None:
         dq = self._be.predict(w, t - self._t)
         grav = self._grav
