@@ -336,9 +336,11 @@ def test_through_mavproxy_with_a_link_drop(tmp_path):
             assert hb is not None, "no autopilot HEARTBEAT through MAVProxy"
             assert request(c, 30, 10.0) == mav2.MAV_RESULT_ACCEPTED
             send_odometry(c, s, 20)
+            settle(s, 20)  # every sample through MAVProxy before the drop (none still in flight)
             before = s.accepted
             s.drop_link(2.0)
-            send_odometry(c, s, 40)  # 2 s: all lost
+            send_odometry(c, s, 30)  # 1.5 s of the 2 s drop (a margin for MAVProxy's latency): all lost
+            time.sleep(0.6)
             assert s.accepted == before
             send_odometry(c, s, 20)
             settle(s, before + 20)
