@@ -30,6 +30,7 @@ __all__ = [
     "RollPitchObservation",
     "SunObservation",
     "make_observation",
+    "make_observations",
 ]
 
 
@@ -231,3 +232,65 @@ def make_observation(kind: str, t: float, z: ArrayLike, cov: ArrayLike, ref: Arr
     if kind == "gravity":
         return GravityObservation(t=t, t_arrival=t_arrival, acc_body_m_s2=zz, cov_m2_s4=cc)
     return MagObservation(t=t, t_arrival=t_arrival, mag_body=zz, cov_body=cc, mag_ned=ref)
+
+
+#: each kind's value length, and the names of its value, covariance and reference fields
+_FIELDS = {"sun": (3, "sun_body", "cov_body", "sun_ned"), "roll_pitch": (2, "roll_pitch_rad", "cov_rad2", None),
+           "gravity": (3, "acc_body_m_s2", "cov_m2_s4", None), "mag": (3, "mag_body", "cov_body", "mag_ned")}
+
+
+def make_observations(kind: str, t: ArrayLike, z: ArrayLike, cov: ArrayLike, ref: ArrayLike | None = None,
+                      t_arrival: ArrayLike | None = None) -> list[Observation]:
+    """Many observations of one vector ``kind`` (``sun``, ``roll_pitch``, ``gravity``, ``mag``)
+    at once: ``t`` (m,), ``z`` (m, k), ``cov`` (m, k, k) or (k, k), ``ref`` (m, 3) or (3,) where
+    the kind has one, ``t_arrival`` (m,) or None (at ``t``). Checked as a whole by the rules each
+    type's constructor applies one by one (finite, unit directions normalized, angles in range,
+    covariances symmetrized and positive semi-definite, arrival not before the time), then built
+    without checking each again: for simulations and replays that make thousands."""
+    if kind not in _FIELDS:
+        raise PolnavError(f"make_observations takes one of {', '.join(_FIELDS)}, got {kind!r}")
+    k, zname, cname, rname = _FIELDS[kind]
+    tt = np.atleast_1d(array(t, f"{kind} t"))
+    m = tt.size
+    zz = np.array(array(z, f"{kind} z"))  # a copy: the observations must not share the caller's array
+    cc = np.broadcast_to(array(cov, f"{kind} cov"), (m, k, k)) if m else np.zeros((0, k, k))
+    ta = tt if t_arrival is None else np.atleast_1d(array(t_arrival, f"{kind} t_arrival"))
+    if tt.ndim != 1 or zz.shape != (m, k) or ta.shape != (m,):
+        raise PolnavError(f"{kind}: t (m,), z (m, {k}) and t_arrival (m,) expected, got {tt.shape}, {zz.shape}, {ta.shape}")
+    if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(ta)) and np.all(np.isfinite(zz)) and np.all(np.isfinite(cc))):
+        raise PolnavError(f"{kind}: times, values and covariances must be finite")
+    if np.any(ta < tt):
+        raise PolnavError(f"{kind}: an observation arrives before it was taken")
+    cc = 0.5 * (cc + np.swapaxes(cc, 1, 2))
+    if m and np.any(np.linalg.eigvalsh(cc)[:, 0] < -1e-12 * np.maximum(1.0, np.abs(cc).max(axis=(1, 2)))):
+        raise PolnavError(f"{kind}: covariances must be positive semi-definite")
+    if kind == "sun":  # a unit direction (a magnetometer keeps its field's magnitude)
+        if np.any(np.abs(zz).max(axis=1, initial=0.0) == 0):
+            raise PolnavError(f"{kind}: a direction must be a non-zero vector")
+        zz = zz / np.abs(zz).max(axis=1, keepdims=True)  # first into [-1, 1], as checks.vector
+        zz = zz / np.linalg.norm(zz, axis=1, keepdims=True)
+    if kind == "roll_pitch" and (np.any(np.abs(zz[:, 0]) > math.pi) or np.any(np.abs(zz[:, 1]) > 0.5 * math.pi)):
+        raise PolnavError("roll must be in [-pi, pi] and pitch in [-pi/2, pi/2]")
+    refs = None
+    if rname is not None:
+        if ref is None:
+            raise PolnavError(f"a {kind} observation needs its NED reference (ref)")
+        refs = np.array(np.broadcast_to(array(ref, f"{kind} ref"), (m, 3)))
+        if not np.all(np.isfinite(refs)):
+            raise PolnavError(f"{kind}: the reference must be finite")
+        if kind == "sun":
+            if np.any(np.abs(refs).max(axis=1, initial=0.0) == 0):
+                raise PolnavError(f"{kind}: the reference must be a non-zero vector")
+            refs = refs / np.abs(refs).max(axis=1, keepdims=True)
+            refs = refs / np.linalg.norm(refs, axis=1, keepdims=True)
+    cls = OBSERVATION_TYPES[kind]
+    out: list[Observation] = []
+    for i in range(m):
+        o = object.__new__(cls)
+        fields = {"t": float(tt[i]), "t_arrival": float(ta[i]), zname: zz[i], cname: cc[i]}
+        if refs is not None:
+            fields[rname] = refs[i]
+        for name, value in fields.items():
+            object.__setattr__(o, name, value)
+        out.append(o)
+    return out

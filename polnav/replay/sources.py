@@ -34,7 +34,7 @@ from polnav.errors import PolnavError
 from polnav.estimate import read_exposure
 from polnav.io.frames import FRAME_SUFFIXES
 from polnav.geometry import euler_zyx_from_quat
-from polnav.observations import Observation, RollPitchObservation
+from polnav.observations import Observation, make_observations
 from polnav.pipeline import FrameEvent
 from polnav.replay.context import AutopilotAttitude, ReplayRefused, TimePlace
 from polnav.replay.result import ReplayImage
@@ -122,8 +122,7 @@ def model_observations(exposures: Exposures, sigma_deg: float, seed: int = 0) ->
     s = np.deg2rad(DEFAULT_ROLL_PITCH_SIGMA_DEG)
     rp = np.column_stack(euler_zyx_from_quat(exposures.q_nb[u]))[:, :2]
     rp += np.random.default_rng([seed, 1]).normal(0.0, s, rp.shape)
-    cov = np.eye(2) * s * s
-    horizon = [RollPitchObservation(t=float(tk), roll_pitch_rad=rp[k], cov_rad2=cov) for k, tk in enumerate(t)]
+    horizon = make_observations("roll_pitch", t, rp, np.eye(2) * s * s)
     return [o for pair in zip(sun, horizon) for o in pair]
 
 

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from polnav.errors import PolnavError
 from polnav.geometry import tangent_basis, wrap_angle
-from polnav.observations import SunObservation, make_observation
+from polnav.observations import make_observation, make_observations
 from polnav.checks import number, seed as check_seed
 from polnav.sim.flight import Flight
 from polnav.sim.records import SimObservations, common_args, frame_times, outlier_mask, outlier_range
@@ -105,9 +105,7 @@ def sun_observations_along(t: ArrayLike, sun_body: ArrayLike, sun_ned: ArrayLike
     z /= np.linalg.norm(z, axis=1, keepdims=True)
     cov = sigma**2 * (np.eye(3) - z[:, :, None] * z[:, None, :])
     err = np.arccos(np.clip(np.sum(z * s, axis=1), -1.0, 1.0))
-    refs = ref if ref.ndim == 2 else [ref] * m
-    obs = [SunObservation(t=float(t[i]), sun_body=z[i], cov_body=cov[i], sun_ned=refs[i], t_arrival=float(t[i]) + lat)
-           for i in range(m)]
+    obs = make_observations("sun", t, z, cov, ref, t + lat)
     return SimObservations(obs, outlier=mask, truth=s, error_rad=err)
 
 
