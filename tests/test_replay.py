@@ -129,3 +129,33 @@ def test_corrupt_imu_samples_are_dropped_and_said_or_the_log_refused(tmp_path, f
     write_dataflash(path, tr)
     res = replay_path(path, FAST)
     assert not res.valid and "stops for 1.0" in res.reason
+
+
+def test_no_imu_or_no_attitude_is_refused_with_the_reason(tmp_path, flight):
+    from logwriters import Truth
+
+    write_dataflash(tmp_path / "noimu.bin", Truth(n_imu=0))
+    res = replay_path(tmp_path / "noimu.bin", FAST)
+    assert not res.valid and "no IMU samples" in res.reason
+    tr = truth_of_flight(flight)
+    tr.t_att = tr.t_att[:0]
+    write_dataflash(tmp_path / "noatt.bin", tr)
+    res = replay_path(tmp_path / "noatt.bin", FAST)
+    assert not res.valid and "no attitude" in res.reason
+
+
+def test_jumping_and_backward_timestamps(tmp_path, flight):
+    tr = truth_of_flight(flight)
+    us = np.round(tr.t_imu * 1e6).astype(np.int64)
+    jump = us.copy()
+    jump[3000:] += 5_000_000  # the clock jumps 5 s ahead
+    write_dataflash(tmp_path / "jump.bin", tr, time_us=jump)
+    res = replay_path(tmp_path / "jump.bin", FAST)
+    assert not res.valid and "stops for 5.0" in res.reason
+    back = us.copy()
+    back[3000:3010] -= 2_000_000  # ten samples stamped 2 s in the past
+    write_dataflash(tmp_path / "back.bin", tr, time_us=back)
+    res = replay_path(tmp_path / "back.bin", FAST)
+    assert res.valid, res.reason
+    assert any("backwards" in n for n in res.notes)
+    _within_sigma(res)

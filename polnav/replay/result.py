@@ -70,6 +70,7 @@ class ReplayResult:
     vehicle: str | None = None
     duration_s: float | None = None
     imu: str | None = None
+    imu_reason: str | None = None
     imu_rate_hz: float | None = None
     imu_samples: int | None = None
     observation_mode: str | None = None
@@ -101,11 +102,12 @@ class ReplayResult:
 
     def record(self) -> dict[str, Any]:
         """The per-log summary: ``log``, ``format``, ``valid``, ``reason``, ``vehicle``,
-        ``duration_s``, ``imu``, ``imu_rate_hz``, ``imu_samples``, ``observation_mode``,
+        ``duration_s``, ``imu`` (the primary IMU's name) and ``imu_reason`` (why it is the one the
+        autopilot used), ``imu_rate_hz``, ``imu_samples``, ``observation_mode``,
         ``camera_rate_hz``, ``observations``, ``accepted``, ``rejected``, ``time_source``,
         ``place``, ``vs_autopilot``, ``magnetometer``, ``filter``, ``wall_s``,
         ``realtime_factor``, ``notes``."""
-        keys = ("log", "format", "valid", "reason", "vehicle", "duration_s", "imu", "imu_rate_hz", "imu_samples",
+        keys = ("log", "format", "valid", "reason", "vehicle", "duration_s", "imu", "imu_reason", "imu_rate_hz", "imu_samples",
                 "observation_mode", "camera_rate_hz", "observations", "accepted", "rejected", "time_source",
                 "place", "vs_autopilot", "magnetometer", "filter", "wall_s", "realtime_factor", "notes")
         return {k: _plain(getattr(self, k)) for k in keys}

@@ -130,7 +130,7 @@ def replay_log(log: FlightLog, options: ReplayOptions = ReplayOptions()) -> Repl
 
 def _replay(log: FlightLog, o: ReplayOptions, res: ReplayResult) -> None:
     imu = imu_stream(log)
-    res.imu, res.imu_rate_hz, res.imu_samples = imu.name, imu.rate_hz, int(imu.t.size)
+    res.imu, res.imu_reason, res.imu_rate_hz, res.imu_samples = imu.name, imu.reason, imu.rate_hz, int(imu.t.size)
     attitude = AutopilotAttitude(log.attitude)
     where = time_place(log, o.utc_start, o.lat_deg, o.lon_deg, o.alt_m)
     res.time_source = where.source
