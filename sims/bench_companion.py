@@ -1,6 +1,6 @@
 """The companion's latency and CPU: from a frame's exposure to its ODOMETRY on the wire (p50,
 p99) and the companion process' CPU use (``time.process_time`` over the wall time, all its
-threads), against the autopilot stand-in (tests/standin.py) run in its own process.
+threads), against the autopilot stand-in (polnav.mavlink.standin) run in its own process.
 
 The vehicle flies straight and level (a still sky); the frames are rendered once along it and
 played from a folder as ``--source frames:DIR`` plays recorded frames, at ``camera_hz``, so the
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path.insert(0, str(ROOT))
 
 from polnav.camera.camera import Camera  # noqa: E402
 from polnav.camera.presets import default_fisheye_spec  # noqa: E402
@@ -44,7 +44,7 @@ def _flight(duration_s: float):
 
 def _serve(flavour: str, port: int, duration_s: float, out) -> None:
     """The stand-in in its own process, sending to ``port`` for ``duration_s``; its summary to ``out``."""
-    from standin import StandIn
+    from polnav.mavlink.standin import StandIn
 
     params = {p.name: p.value for p in required_params(flavour, camera_delay_ms=STATE_AGE_MS, send="odometry")}
     with StandIn(flavour, flight=_flight(duration_s + 5.0), peer=("127.0.0.1", port), params=params) as ap:

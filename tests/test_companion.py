@@ -1,4 +1,4 @@
-"""polnav companion end to end against the autopilot stand-in (tests/standin.py) on a UDP
+"""polnav companion end to end against the autopilot stand-in (polnav.mavlink.standin) on a UDP
 loopback, ArduPilot and PX4: the yaw each would fuse against the flight's truth and the sigma sent,
 every sample accepted, nothing state-changing sent; the link dropped and back and the autopilot
 rebooting mid-flight; bad input (foreign and malformed traffic, NaN, a second autopilot, the IMU
@@ -22,8 +22,8 @@ from polnav.companion import Companion, CompanionOptions
 from polnav.companion.runtime import STATE_AGE_MS
 from polnav.io import write_camera
 from polnav.mavlink.params import required_params
+from polnav.mavlink.standin import StandIn
 from polnav.sim import simulate_flight
-from standin import StandIn
 
 CAMERA_RATE_HZ = 3.0  # a 306x256 frame renders in about 0.1 s here, and the stand-in shares the cores
 

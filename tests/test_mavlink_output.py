@@ -1,6 +1,6 @@
 """The MAVLink encoders (polnav.mavlink.output) against the autopilots' rules with exact inputs:
 covariance indices, quaternion order, frames, NaN handling, the yaw sigma each autopilot derives
-(its rules as tests/standin.py models them from the source), the rate limiter, and the printed
+(its rules as polnav.mavlink.standin models them from the source), the rate limiter, and the printed
 parameters (polnav.mavlink.params)."""
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from polnav.mavlink import (
     required_params,
     yaw_error_gradient,
 )
-from standin import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ArduPilotRules, PX4Rules, _yaw
+from polnav.mavlink.standin import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ArduPilotRules, PX4Rules, _yaw
 
 MAV = mav2.MAVLink(None, 1, 197)
 

@@ -1,4 +1,4 @@
-"""The autopilot stand-in itself (tests/standin.py): a scripted pymavlink client on localhost UDP
+"""The autopilot stand-in itself (polnav.mavlink.standin): a scripted pymavlink client on localhost UDP
 requests streams and gets them acknowledged and at the requested rates, round-trips TIMESYNC,
 and sees its ODOMETRY counted accepted or rejected for the reasons the autopilots' source gives;
 the same through MAVProxy, with a link drop in the middle."""
@@ -17,8 +17,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from polnav.mavlink import gps_input_yaw_message, odometry_message
+from polnav.mavlink.standin import StandIn
 from polnav.sim import simulate_flight
-from standin import StandIn
 
 FLIGHT = simulate_flight(30.0, 400.0, seed=3)
 IMU = {"ardupilot": 26, "px4": 105}

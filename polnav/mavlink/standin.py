@@ -1,8 +1,10 @@
-"""An autopilot stand-in for the tests: ArduPilot or PX4 on pymavlink over UDP, flying a
-:func:`polnav.sim.simulate_flight` with known truth in real time, and judging every ODOMETRY or
-GPS_INPUT it receives by that autopilot's acceptance rules as its source states them.
+"""An autopilot stand-in to test a companion integration on a bench, before a real autopilot or
+SITL: ArduPilot or PX4 on pymavlink over UDP, flying a :func:`polnav.sim.simulate_flight` with
+known truth in real time, and judging every ODOMETRY or GPS_INPUT it receives by that autopilot's
+acceptance rules as its source states them (docs/companion.md, "The autopilot stand-in").
+Imported on its own (``from polnav.mavlink.standin import StandIn``): it loads the simulator.
 
-API (stable; the companion's end-to-end tests use it)::
+API (stable; polnav's end-to-end tests and ``polnav bench pipeline`` use it)::
 
     with StandIn("ardupilot", flight=simulate_flight(30.0, 400.0)) as ap:   # or "px4"
         run_bridge(ap.uri)                   # "udpout:127.0.0.1:<port>"; the bridge speaks first
