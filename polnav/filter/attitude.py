@@ -36,7 +36,7 @@ from polnav.filter.gravity_fusion import GravityFusion
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import ImuNoise
 from polnav.filter.initializer import Initializer
-from polnav.filter.models import DOWN_NED, VectorModel, heading_model, roll_pitch_model
+from polnav.filter.models import DOWN_NED, EulerModel, VectorModel, heading_model, roll_pitch_model
 from polnav.filter.quaternion import euler_zyx_s, mul_s, rotate_inverse_s
 from polnav.filter.ukf import UsqueUKF
 from polnav.observations import (
@@ -381,14 +381,19 @@ class AttitudeFilter(GravityFusion):
         return self._fuse("roll_pitch", roll_pitch_model(roll_rad, pitch_rad, cov), t)
 
     def update(self, obs: Observation) -> bool:
-        """Fuse a typed observation (:mod:`polnav.observations`) at its own time ``obs.t``."""
+        """Fuse a typed observation (:mod:`polnav.observations`) at its own time ``obs.t``; its
+        type has checked its values, so the sun, heading and roll/pitch models are built without
+        checking them again (``checked=True``)."""
         if isinstance(obs, SunObservation):
-            return self.update_sun(obs.sun_body, obs.sun_ned, obs.cov_body, obs.t)
-        if isinstance(obs, HeadingObservation):
-            return self.update_heading(obs.heading_rad, math.sqrt(obs.var_rad2), obs.t)
+            return self._fuse("sun", VectorModel(obs.sun_body, obs.sun_ned, obs.cov_body, name="sun", checked=True),
+                              obs.t)
         if isinstance(obs, RollPitchObservation):
-            rp = obs.roll_pitch_rad
-            return self.update_roll_pitch(float(rp[0]), float(rp[1]), obs.cov_rad2, obs.t)
+            return self._fuse("roll_pitch", EulerModel((0, 1), obs.roll_pitch_rad, obs.cov_rad2, name="roll_pitch",
+                                                       checked=True), obs.t)
+        if isinstance(obs, HeadingObservation):
+            s = math.sqrt(obs.var_rad2)
+            return self._fuse("heading", EulerModel((2,), [obs.heading_rad], [[s * s]], name="heading", checked=True),
+                              obs.t)
         if isinstance(obs, GravityObservation):
             lam = float(np.max(np.linalg.eigvalsh(obs.cov_m2_s4)))
             return self.update_gravity(obs.acc_body_m_s2, obs.t, sigma_rad=math.sqrt(lam) / self._g if lam > 0 else None)
@@ -471,21 +476,16 @@ class AttitudeFilter(GravityFusion):
 
     def _fuse_now(self, kind: str, model, replay: bool = False, record: bool = True) -> bool:
         be = self._be
-        if self._time_var > 0 and kind in _CAMERA_KINDS:
-            nis, y, S = be.update(model, model.turning_cov(be.q, be.w, self._time_var))
-        else:
-            nis, y, S = be.update(model)
+        nis, ratio, accepted, y, var = be.fuse(model, self._time_var if kind in _CAMERA_KINDS else 0.0,
+                                               self._gate[model.dim])
         gating = self._gating
-        ratio, accepted = gating.test(nis, model.dim)
-        if not accepted:
-            be.restore()
         if record:
             self._push_event(self._t, ("obs", kind, model))
         if replay or self._replaying:
             return accepted
         gating.count(self._health, kind, ratio, accepted)
         if self.history_every > 0:
-            self.history.record_innovation(self._t, kind, y, S, nis, ratio, accepted)
+            self.history.record_innovation(self._t, kind, y, var, nis, ratio, accepted)
         qn = gating.after(kind, accepted, be.q, model, self._down_body)
         if qn is not None:
             self._realign(qn)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from polnav.filter.gating import gate
 from polnav.filter.quaternion import exp_s, mul_s, normalize_s
 
 __all__ = ["NominalState", "corrected_rate_s", "inv_small", "rows_for", "sensitivity_of"]
@@ -111,14 +112,20 @@ class NominalState:
     def set_vector(self, x: np.ndarray, P: np.ndarray) -> tuple:
         """The state after a compiled propagation (``x`` as :meth:`vector` gives it, ``P``);
         returns its ``rot``."""
+        v = self.set_nominal(x, P)
+        self.w = tuple(v[20:])
+        return tuple(v[16:20])
+
+    def set_nominal(self, x: np.ndarray, P: np.ndarray) -> list[float]:
+        """``q, b, c`` from ``x[:16]`` (:meth:`vector`'s layout) and the covariance ``P``;
+        returns ``x`` as a list."""
         v = x.tolist()
         self.q = tuple(v[:4])
         self.b = x[4:7]
         if self.n == 15:
             self.c = tuple(v[7:16])
         self.kf.P = P
-        self.w = tuple(v[20:])
-        return tuple(v[16:20])
+        return v
 
     def predict_block(self, t0: float, ts: np.ndarray, ws: np.ndarray, rot: tuple, first: int, every: int,
                       gravity: tuple) -> tuple[int, int, tuple, np.ndarray, np.ndarray]:
@@ -132,6 +139,17 @@ class NominalState:
         rows_x, rows_P = rows_for(ts.size, first, every, self.n)
         done, r, e = self.run(x, P, t0, ts, ws, (first, every, rows_x, rows_P), gravity)
         return done, e, self.set_vector(x, P), rows_x[:r], rows_P[:r]
+
+    def fuse(self, model, s2: float, threshold: float) -> tuple[float, float, bool, list, list]:
+        """Fuse ``model`` (:mod:`polnav.filter.models`) with its covariance ``R + s2 (H w)(H w).T``
+        (``s2 > 0``: a timestamp's variance, :meth:`~polnav.filter.models.VectorModel.turning_cov`)
+        and gate it (:func:`~polnav.filter.gating.gate` against ``threshold``); a rejected update
+        leaves the state. Returns ``(nis, test ratio, accepted, y, diagonal of S)`` (lists)."""
+        nis, y, S = self.update(model, model.turning_cov(self.q, self.w, s2) if s2 > 0 else None)
+        ratio, accepted = gate(nis, threshold)
+        if not accepted:
+            self.restore()
+        return nis, ratio, accepted, np.ravel(y).tolist(), np.diagonal(np.atleast_2d(S)).tolist()
 
     def reset(self, q, b, P, c=None) -> None:
         self.q = normalize_s(tuple(float(v) for v in q))

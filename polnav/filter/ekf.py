@@ -21,7 +21,9 @@ the covariance reset Jacobian ``I - [dtheta/2]x`` is taken as the identity.
 filterpy's linear ``KalmanFilter`` rather than its ``ExtendedKalmanFilter``: the error state is
 zero at every update, so the error-state update is the linear update ``x = K (z - h(q_hat))``
 with ``H`` (``KalmanFilter.update(y, R, H)``, Joseph form); its ``inv`` hook takes the
-closed-form inverse of the small innovation covariance (docs/filter.md).
+closed-form inverse of the small innovation covariance (docs/filter.md). :meth:`ErrorStateEKF.fuse`
+runs the same update, gate and injection compiled (:func:`polnav.filter.propagation.ekf_update`);
+filterpy's stays the reference (``compiled_update = False``) that the tests compare it with.
 """
 
 from __future__ import annotations
@@ -92,6 +94,9 @@ class ErrorStateEKF(NominalState):
         self._H2_flat = self._H[2].reshape(-1)  # a view
         self._H2_att = _flat(n, [(i, j) for i in range(2) for j in range(3)])
         self._noise = self.noise_terms()
+        #: whether :meth:`fuse` takes the compiled update (False: filterpy's, the reference)
+        self.compiled_update = True
+        self._out = np.zeros(7)
 
     # -- propagation ------------------------------------------------------------------------
     def predict(self, omega, dt: float):
@@ -136,6 +141,22 @@ class ErrorStateEKF(NominalState):
         return kernels().ekf_run(x, P, t0, ts, ws, self._noise, *rows, *gravity)
 
     # -- update -----------------------------------------------------------------------------
+    def fuse(self, model, s2: float, threshold: float) -> tuple[float, float, bool, list, list]:
+        """:meth:`NominalState.fuse` compiled (:func:`polnav.filter.propagation.ekf_update`; the
+        same to rounding, docs/filter.md), or filterpy's with ``compiled_update = False``."""
+        if not self.compiled_update:
+            return super().fuse(model, s2, threshold)
+        x = np.array((*self.q, *self.b.tolist(), *self.c))
+        out = self._out
+        P = kernels().ekf_update(x, self.kf.P, np.array(self.w), s2, threshold, model.code, model.params,
+                                 model.which_array, model.R, out)
+        nis, ratio, accepted, y0, y1, s0, s1 = out.tolist()
+        if accepted:
+            self.set_nominal(x, P)
+        if model.dim == 2:
+            return nis, ratio, bool(accepted), [y0, y1], [s0, s1]
+        return nis, ratio, bool(accepted), [y0], [s0]
+
     def update(self, model, R=None):
         """Fuse ``model`` (with the covariance ``R``, default ``model.R``); returns
         ``(nis, y, S)``. The state is updated and the error injected; call :meth:`restore` to

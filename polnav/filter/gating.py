@@ -19,13 +19,20 @@ from polnav.filter.initializer import quat_from_euler_zyx, triad
 from polnav.filter.models import DOWN_NED, EulerModel
 from polnav.filter.quaternion import angle_s, conjugate_s, euler_zyx_s, mul_s, normalize_s
 
-__all__ = ["KINDS", "REALIGN_KINDS", "Gating", "new_health", "realign_target"]
+__all__ = ["KINDS", "REALIGN_KINDS", "Gating", "gate", "new_health", "realign_target"]
 
 #: the observation kinds, each with ``<kind>_accepted``, ``_rejected``, ``_test_ratio`` counters
 KINDS = ("sun", "heading", "roll_pitch", "gravity", "mag")
 #: the kinds whose runs of rejections realign the attitude
 REALIGN_KINDS = ("sun", "heading", "roll_pitch", "mag")
 _KEYS = {k: (f"{k}_test_ratio", f"{k}_accepted", f"{k}_rejected") for k in KINDS}
+
+
+def gate(nis: float, threshold: float) -> tuple[float, bool]:
+    """``(test ratio, accepted)`` of an innovation: ``nis / threshold``, accepted when ``<= 1``
+    and ``nis`` is finite (compiled into the EKF's update too)."""
+    ratio = nis / threshold
+    return ratio, bool(ratio <= 1.0) and math.isfinite(nis)
 
 
 def new_health() -> dict:
@@ -68,11 +75,6 @@ class Gating:
     def reset(self) -> None:
         self.consecutive = dict.fromkeys(REALIGN_KINDS, 0)
         self.prev: dict[str, tuple] = {}
-
-    def test(self, nis: float, dim: int) -> tuple[float, bool]:
-        """``(test ratio, accepted)`` of an innovation."""
-        ratio = nis / self.thresholds[dim]
-        return ratio, bool(ratio <= 1.0) and math.isfinite(nis)
 
     @staticmethod
     def count(health: dict, kind: str, ratio: float, accepted: bool) -> None:

@@ -76,14 +76,16 @@ class FilterHistory:
             self._chunks.append((np.array(self._t), np.array(self._x), np.array(self._P)))
             self._t, self._x, self._P = [], [], []
 
-    def record_innovation(self, t: float, kind: str, y, S, nis: float, test_ratio: float, accepted: bool) -> None:
+    def record_innovation(self, t: float, kind: str, y: list[float], var: list[float], nis: float, test_ratio: float,
+                          accepted: bool) -> None:
+        """An innovation row: the residual ``y`` and the diagonal ``var`` of its covariance ``S``
+        (lists of 1 to 3 floats)."""
         r = self._rows
-        y = np.ravel(y).tolist()
         pad = _NAN3[: 3 - len(y)]
         r["innov_t"].append(t)
         r["innov_kind"].append(kind)
         r["innov"].append(y + pad)
-        r["innov_var"].append(np.diagonal(np.atleast_2d(S)).tolist() + pad)
+        r["innov_var"].append(var + pad)
         r["nis"].append(nis)
         r["test_ratio"].append(test_ratio)
         r["accepted"].append(bool(accepted))

@@ -61,8 +61,40 @@ def tangent_s(m):
     return (t1x, t1y, t1z), (my * t1z - mz * t1y, mz * t1x - mx * t1z, mx * t1y - my * t1x)
 
 
-def _unit3_s(v, model: str, what: str) -> tuple[float, float, float]:
-    """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``."""
+def geodesic_s(q, m, r, t1, t2) -> tuple[float, float]:
+    """:meth:`VectorModel.predict` on floats: ``T.T (angle(h, m) unit(h x m))`` with ``h = R(q).T
+    r``, ``m`` the measured unit vector, ``T = [t1, t2]`` its tangent basis."""
+    hx, hy, hz = rotate_inverse_s(q, r)
+    mx, my, mz = m
+    cx, cy, cz = hy * mz - hz * my, hz * mx - hx * mz, hx * my - hy * mx  # h x m
+    s = math.sqrt(cx * cx + cy * cy + cz * cz)
+    c = hx * mx + hy * my + hz * mz
+    k = 1.0 if s < 1e-12 else math.atan2(s, c) / s
+    ax, ay, az = t1
+    bx, by, bz = t2
+    return (k * (ax * cx + ay * cy + az * cz), k * (bx * cx + by * cy + bz * cz))
+
+
+def euler_rows_s(q):
+    """``(roll, pitch, yaw)`` of ``q`` and the Euler kinematics rows (module docstring; ``cos``
+    of the pitch kept from 1e-6 of zero), as tuples: :meth:`EulerModel.predict_and_jacobian`."""
+    e = euler_zyx_s(q)
+    r, p = e[0], e[1]
+    sr, cr = math.sin(r), math.cos(r)
+    cp = math.cos(p)
+    if abs(cp) < 1e-6:
+        cp = math.copysign(1e-6, cp)
+    tp = math.sin(p) / cp
+    return e, ((1.0, sr * tp, cr * tp), (0.0, cr, -sr), (0.0, sr / cp, cr / cp))
+
+
+def _unit3_s(v, model: str, what: str, checked: bool = False) -> tuple[float, float, float]:
+    """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``. ``checked``: ``v``
+    is already a finite non-zero 3-vector (a float64 array or a tuple of floats)."""
+    if checked:
+        x, y, z = v.tolist() if type(v) is np.ndarray else v
+        n = math.sqrt(x * x + y * y + z * z)
+        return (x / n, y / n, z / n)
     x, y, z = vec3(v, f"{model}: {what}", finite=False).tolist()
     n = math.sqrt(x * x + y * y + z * z)
     if not math.isfinite(n):
@@ -124,14 +156,24 @@ class VectorModel:
     kind = "vector"
     dim = 2
     angles = None
+    #: the compiled update's model code and angle indices (:func:`polnav.filter.propagation.ekf_update`)
+    code = 0
+    which_array = np.zeros(0, dtype=np.int64)
 
-    __slots__ = ("R", "_H", "_m", "_r", "_rs", "_t", "z")
+    __slots__ = ("R", "_H", "_m", "_r", "_rs", "_t", "params", "z")
 
-    def __init__(self, meas_body, ref_ned, cov_body, name: str = "vector") -> None:
-        self._m = m = _unit3_s(meas_body, name, "measured body vector")
-        self._r = _unit3_s(ref_ned, name, "NED reference vector")
-        C = _cov3_s(cov_body, name)
+    def __init__(self, meas_body, ref_ned, cov_body, name: str = "vector", *, checked: bool = False) -> None:
+        """``checked``: the vectors are finite and non-zero and ``cov_body`` a finite 3x3 (float64
+        array or nested lists), as an observation's type checked them: not checked again."""
+        self._m = m = _unit3_s(meas_body, name, "measured body vector", checked)
+        self._r = r = _unit3_s(ref_ned, name, "NED reference vector", checked)
+        if checked:
+            C = cov_body.tolist() if type(cov_body) is np.ndarray else cov_body
+        else:
+            C = _cov3_s(cov_body, name)
         self._t = (t1, t2) = tangent_s(m)
+        #: ``[m, r, t1, t2]`` (12,), the model as the compiled update takes it
+        self.params = np.array((*m, *r, *t1, *t2))
         self._H = None  # T.T as an array, built when asked for
         self.z = _Z2
         # Rt = T.T C T on floats (the sums in numpy's order: (T.T C) T)
@@ -176,14 +218,8 @@ class VectorModel:
         return self._Tt().copy()
 
     def predict(self, q) -> NDArray[np.float64]:
-        hx, hy, hz = rotate_inverse_s(q, self._r)
-        mx, my, mz = self._m
-        cx, cy, cz = hy * mz - hz * my, hz * mx - hx * mz, hx * my - hy * mx  # h x m
-        s = math.sqrt(cx * cx + cy * cy + cz * cz)
-        c = hx * mx + hy * my + hz * mz
-        k = 1.0 if s < 1e-12 else math.atan2(s, c) / s
-        (ax, ay, az), (bx, by, bz) = self._t
-        return np.array((k * (ax * cx + ay * cy + az * cz), k * (bx * cx + by * cy + bz * cz)))
+        t1, t2 = self._t
+        return np.array(geodesic_s(q, self._m, self._r, t1, t2))
 
     def predict_and_jacobian(self, q) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``h(q)`` and its Jacobian ``T.T`` (exact at the measurement; see the class)."""
@@ -210,6 +246,20 @@ class VectorModel:
         return np.dot(w, zs)
 
 
+_EULER_CONSTANTS: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _euler_constants(which: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """An Euler model's ``angles`` mask and ``which`` as int64 (read-only, shared per ``which``)."""
+    if not (0 < len(which) <= 3 and all(isinstance(i, (int, np.integer)) and 0 <= i < 3 for i in which)):
+        raise PolnavError(f"Euler angle indices must be some of 0, 1, 2 (roll, pitch, yaw), got {which}")
+    out = (np.ones(len(which), dtype=bool), np.array(which, dtype=np.int64))
+    for a in out:
+        a.flags.writeable = False
+    _EULER_CONSTANTS[which] = out
+    return out
+
+
 class EulerModel:
     """Measured ZYX Euler angles (a subset of roll, pitch, yaw; radians), wrapped residuals.
 
@@ -218,35 +268,40 @@ class EulerModel:
     """
 
     kind = "euler"
-    __slots__ = ("R", "angles", "dim", "which", "z")
+    #: the compiled update's model code (:func:`polnav.filter.propagation.ekf_update`)
+    code = 1
+    __slots__ = ("R", "angles", "dim", "params", "which", "which_array", "z")
 
-    def __init__(self, which: tuple[int, ...], values, cov, name: str = "euler") -> None:
-        self.which = tuple(which)
-        self.dim = len(self.which)
-        z = np.atleast_1d(array(values, f"{name}: angles"))
-        if z.shape != (self.dim,) or not np.all(np.isfinite(z)):
-            raise PolnavError(f"{name}: expected {self.dim} finite angle(s) in radians, got {z.tolist()}")
-        self.z = wrap_angle(z)
-        R = _cov(cov, (self.dim, self.dim), f"{name}: covariance")
-        R = 0.5 * (R + R.T)
-        if not (R[0, 0] > 0 and (self.dim == 1 or R[0, 0] * R[1, 1] - R[0, 1] ** 2 > 0)):
+    def __init__(self, which: tuple[int, ...], values, cov, name: str = "euler", *, checked: bool = False) -> None:
+        """``checked``: ``values`` are finite floats (a float64 array or a list) and ``cov`` a
+        symmetric float64 array, as an observation's type checked them: not checked again."""
+        self.which = which = tuple(int(i) for i in which)
+        self.dim = d = len(which)
+        if checked:  # wrap_angle on floats (the same arithmetic)
+            self.z = np.array([(v + math.pi) % TWO_PI - math.pi for v in
+                               (values.tolist() if type(values) is np.ndarray else values)])
+            R = cov if type(cov) is np.ndarray else np.array(cov, dtype=np.float64)
+        else:
+            z = np.atleast_1d(array(values, f"{name}: angles"))
+            if z.shape != (d,) or not np.all(np.isfinite(z)):
+                raise PolnavError(f"{name}: expected {d} finite angle(s) in radians, got {z.tolist()}")
+            self.z = wrap_angle(z)
+            R = _cov(cov, (d, d), f"{name}: covariance")
+            R = 0.5 * (R + R.T)
+        r = R.tolist()
+        if not (r[0][0] > 0 and (d == 1 or r[0][0] * r[1][1] - r[0][1] ** 2 > 0)):
             raise PolnavError(f"{name}: covariance must be positive definite")
         self.R = R
-        self.angles = np.ones(self.dim, dtype=bool)
+        self.angles, self.which_array = _EULER_CONSTANTS.get(which) or _euler_constants(which)
+        #: the measured angles as the compiled update takes them
+        self.params = self.z
 
     def predict(self, q) -> NDArray[np.float64]:
         e = euler_zyx_s(q)
         return np.array([e[i] for i in self.which])
 
     def predict_and_jacobian(self, q) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        e = euler_zyx_s(q)
-        r, p = e[0], e[1]
-        sr, cr = math.sin(r), math.cos(r)
-        cp = math.cos(p)
-        if abs(cp) < 1e-6:
-            cp = math.copysign(1e-6, cp)
-        tp = math.sin(p) / cp
-        rows = ((1.0, sr * tp, cr * tp), (0.0, cr, -sr), (0.0, sr / cp, cr / cp))
+        e, rows = euler_rows_s(q)
         return np.array([e[i] for i in self.which]), np.array([rows[i] for i in self.which])
 
     def jacobian(self, q) -> NDArray[np.float64]:
@@ -282,12 +337,19 @@ def roll_pitch_model(roll_rad: float, pitch_rad: float, cov) -> EulerModel:
 
 #: down in NED
 DOWN_NED = np.array([0.0, 0.0, 1.0])
+_DOWN_S = (0.0, 0.0, 1.0)
 
 
-def gravity_model(acc_m_s2, sigma_rad: float) -> VectorModel:
+def gravity_model(acc_m_s2, sigma_rad: float, *, checked: bool = False) -> VectorModel:
     """The accelerometer's gravity direction: at rest it reads the specific force
     ``f_body = R_nb.T [0, 0, -g]``, so ``-f / |f|`` is the body's view of NED down.
-    ``sigma_rad``: the direction's standard deviation (isotropic in the tangent plane)."""
+    ``sigma_rad``: the direction's standard deviation (isotropic in the tangent plane).
+    ``checked``: ``acc_m_s2`` a finite non-zero 3-sequence of floats and ``sigma_rad > 0``."""
+    if checked:
+        ax, ay, az = acc_m_s2
+        s2 = sigma_rad**2
+        return VectorModel((-ax, -ay, -az), _DOWN_S, [[s2, 0.0, 0.0], [0.0, s2, 0.0], [0.0, 0.0, s2]],
+                           name="gravity", checked=True)
     a = vector(acc_m_s2, 3, "gravity: acc_m_s2")
     s2 = number(sigma_rad, "gravity: sigma_rad", 0.0, lo_open=True) ** 2
     return VectorModel(-a, DOWN_NED, np.eye(3) * s2, name="gravity")

@@ -32,8 +32,10 @@ import types
 import numpy as np
 from numba import njit
 
+from polnav.filter.gating import gate
 from polnav.filter.gravity import average_step
 from polnav.filter.imu_noise import q_diagonals
+from polnav.filter.models import euler_rows_s, geodesic_s
 from polnav.filter.quaternion import (
     conjugate_s,
     euler_zyx_s,
@@ -43,12 +45,13 @@ from polnav.filter.quaternion import (
     matvec_s,
     mul_s,
     normalize_s,
+    rotate_inverse_s,
 )
 
-__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ukf_run"]
+__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ekf_update", "ukf_run"]
 
 #: sha256 of the source of the functions below compiled from other modules, in their order
-DEPENDENCIES = "368a18806e951acc1036d514f9045c604a0cdc9db327fce185b76a7bb52c53d9"
+DEPENDENCIES = "5bbd1c4dd51b206ce8c6c1dd287ddd2ff9c3d3fdc8d5fc1fd500de579a3c2c25"
 
 _exp = njit(exp_s)
 _log = njit(log_s)
@@ -59,6 +62,8 @@ _inverse_matrix = njit(inverse_matrix_s)
 _q_diagonals = njit(q_diagonals)
 _euler = njit(euler_zyx_s)
 _matvec = njit(matvec_s)
+_rotate_inverse = njit(rotate_inverse_s)
+_gate = njit(gate)
 
 
 def _with(fn, **helpers):
@@ -68,9 +73,11 @@ def _with(fn, **helpers):
 
 _average_step = njit(_with(average_step, normalize_s=_normalize, inverse_matrix_s=_inverse_matrix, matvec_s=_matvec,
                            log_s=_log))
+_geodesic = njit(_with(geodesic_s, rotate_inverse_s=_rotate_inverse))
+_euler_rows = njit(_with(euler_rows_s, euler_zyx_s=_euler))
 #: what the kernels compile from other modules (:data:`DEPENDENCIES`)
 COMPILED_FROM = (exp_s, log_s, mul_s, normalize_s, conjugate_s, inverse_matrix_s, matvec_s, q_diagonals, euler_zyx_s,
-                 average_step)
+                 average_step, rotate_inverse_s, gate, geodesic_s, euler_rows_s)
 
 
 @njit(cache=True)
@@ -363,3 +370,106 @@ def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, ac
     x[0], x[1], x[2], x[3] = q
     x[16], x[17], x[18], x[19] = rot
     return done, r, e
+
+
+@njit(cache=True)
+def ekf_update(x, P, w, s2, threshold, code, params, which, R, out):
+    """The EKF's measurement update (:meth:`polnav.filter.ekf.ErrorStateEKF.update`'s filterpy
+    formulas at the error ``x_err = 0``, the sums in another order) with the gate: the model
+    (``code`` 0: a vector, ``params = [m, r, t1, t2]``, :func:`~polnav.filter.models.geodesic_s`;
+    1: Euler angles ``which`` measured as ``params``, residuals wrapped) gives the residual ``y``
+    and ``H = [H_att, 0]`` at ``q``, then ``R_t = R + s2 (H w)(H w).T``, ``S = H P H.T + R_t``,
+    ``K = P H.T S^-1``, ``nis = y.T S^-1 y`` and the test ratio ``nis / threshold``. Accepted,
+    the error ``K y`` is injected into ``x = [q, b, c]`` (in place; ``c`` with 15 states) and
+    the Joseph form ``(I - K H) P (I - K H).T + K R_t K.T`` returned; rejected, ``x`` stays and
+    ``P`` itself is returned. ``out = [nis, ratio, accepted, y (2), S's diagonal (2)]``."""
+    n = P.shape[0]
+    q = (x[0], x[1], x[2], x[3])
+    H = np.zeros((2, 3))
+    y = np.zeros(2)
+    if code == 0:
+        d = 2
+        m = (params[0], params[1], params[2])
+        h0, h1 = _geodesic(q, m, (params[3], params[4], params[5]), (params[6], params[7], params[8]),
+                           (params[9], params[10], params[11]))
+        y[0], y[1] = 0.0 - h0, 0.0 - h1
+        for k in range(3):
+            H[0, k] = params[6 + k]
+            H[1, k] = params[9 + k]
+    else:
+        d = which.shape[0]
+        e, rows = _euler_rows(q)
+        for a in range(d):
+            i = which[a]
+            y[a] = (params[a] - e[i] + math.pi) % (2.0 * math.pi) - math.pi
+            for k in range(3):
+                H[a, k] = rows[i][k]
+    Rt = np.empty((d, d))
+    for a in range(d):
+        ra = H[a, 0] * w[0] + H[a, 1] * w[1] + H[a, 2] * w[2]
+        for c in range(d):
+            rc = H[c, 0] * w[0] + H[c, 1] * w[1] + H[c, 2] * w[2]
+            Rt[a, c] = R[a, c] + s2 * ra * rc
+    PHT = np.zeros((n, d))
+    for i in range(n):
+        for a in range(d):
+            for k in range(3):
+                PHT[i, a] += P[i, k] * H[a, k]
+    S = np.zeros((d, d))
+    for a in range(d):
+        for c in range(d):
+            for k in range(3):
+                S[a, c] += H[a, k] * PHT[k, c]
+            S[a, c] += Rt[a, c]
+    SI = np.empty((d, d))  # backend.inv_small's closed form
+    if d == 1:
+        SI[0, 0] = 1.0 / S[0, 0]
+        nis = y[0] * SI[0, 0] * y[0]
+    else:
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        SI[0, 0], SI[0, 1], SI[1, 0], SI[1, 1] = S[1, 1] / det, -S[0, 1] / det, -S[1, 0] / det, S[0, 0] / det
+        nis = (y[0] * SI[0, 0] + y[1] * SI[1, 0]) * y[0] + (y[0] * SI[0, 1] + y[1] * SI[1, 1]) * y[1]
+    ratio, accepted = _gate(nis, threshold)
+    out[0], out[1], out[2] = nis, ratio, 1.0 if accepted else 0.0
+    out[3], out[4] = y[0], (y[1] if d == 2 else math.nan)
+    out[5], out[6] = S[0, 0], (S[1, 1] if d == 2 else math.nan)
+    if not accepted:
+        return P
+    K = np.zeros((n, d))
+    for i in range(n):
+        for a in range(d):
+            for c in range(d):
+                K[i, a] += PHT[i, c] * SI[c, a]
+    dx = np.zeros(n)
+    KH = np.zeros((n, 3))
+    for i in range(n):
+        for a in range(d):
+            dx[i] += K[i, a] * y[a]
+            for k in range(3):
+                KH[i, k] += K[i, a] * H[a, k]
+    A = P.copy()  # (I - K H) P
+    for i in range(n):
+        for k in range(3):
+            f = KH[i, k]
+            for j in range(n):
+                A[i, j] -= f * P[k, j]
+    KR = np.zeros((n, d))
+    for i in range(n):
+        for a in range(d):
+            for c in range(d):
+                KR[i, a] += K[i, c] * Rt[c, a]
+    Pn = A.copy()  # A (I - K H).T + K R K.T
+    for i in range(n):
+        for j in range(n):
+            v = Pn[i, j]
+            for k in range(3):
+                v -= A[i, k] * KH[j, k]
+            for a in range(d):
+                v += KR[i, a] * K[j, a]
+            Pn[i, j] = v
+    if dx[0] != 0.0 or dx[1] != 0.0 or dx[2] != 0.0:
+        q = _normalize(_mul(q, _exp(dx[0], dx[1], dx[2])))
+    x[0], x[1], x[2], x[3] = q
+    for i in range(3, n):
+        x[1 + i] += dx[i]
+    return Pn
