@@ -7,13 +7,14 @@ import pytest
 
 from polnav.camera.camera import Camera
 from polnav.camera.inverse import stokes_image
-from polnav.camera.presets import default_fisheye_spec, default_pinhole_spec
-from polnav.camera.render import NoiseSpec, Scene, render_frames, scene_stokes
-from polnav.camera.polarizer import PolarizerSpec
+from polnav.camera.presets import default_catadioptric_spec, default_fisheye_spec, default_pinhole_spec
+from polnav.camera.render import NoiseSpec, Scene, render_frames, render_intensities, render_maps, scene_stokes
+from polnav.camera.polarizer import PolarizerSpec, analyzer_intensity
 from polnav.camera.stokes import aop_dop, aop_sigma
 from polnav.errors import PolnavError
 from polnav.geometry import direction_ned, euler_zyx_to_matrix
 from polnav.sky.model import Ground, sky_and_ground
+from polnav.sky.berry import BerrySky
 from polnav.sky.rayleigh import RayleighSky
 
 SUN = direction_ned(np.deg2rad(40.0), np.deg2rad(120.0))
@@ -183,3 +184,43 @@ def test_night_sky_renders_dark_and_gives_no_valid_samples():
     img_dusk = stokes_image(cam, render_frames(cam, dusk).frames)
     assert img_night.valid.mean() < 0.01
     assert img_dusk.valid.mean() > 0.3  # twilight polarization is strong and usable
+
+
+@pytest.mark.parametrize("kind", ["fisheye", "pinhole", "stack", "mirror-stack", "mirror-dofp"])
+@pytest.mark.parametrize("sky", [RayleighSky(), BerrySky()], ids=["rayleigh", "berry"])
+def test_the_float32_render_is_the_float64_stokes_behind_each_polarizer(kind, sky):
+    """The cached float32 maps, each DoFP pixel's Stokes in its polarizer's frame: the float64
+    Stokes of every pixel ray through the analyzer, to 1e-6 of the brightest pixel."""
+    if kind.startswith("mirror"):
+        spec = default_catadioptric_spec(96, 96)
+        if kind == "mirror-dofp":
+            spec = replace(spec, polarizer=PolarizerSpec())
+        cam, R = Camera(spec), np.eye(3)
+    else:
+        layout = PolarizerSpec(layout="stack", angles_deg=(0, 60, 120)) if kind == "stack" else None
+        cam, R = camera(layout=layout, w=306, h=256, pinhole=kind == "pinhole"), R_NB
+    scene = Scene(sky, SUN, R)
+    s = scene_stokes(cam, scene, cam.pixel_rays, cam.pixel_axes)
+    er = cam.sensor.extinction_ratio
+    if cam.is_dofp:
+        ref = [analyzer_intensity(s, cam.layout.angle_map(cam.height, cam.width), er)]
+    else:
+        ref = [analyzer_intensity(s, a, er) for a in cam.layout.angles_rad]
+    got = render_intensities(cam, scene)
+    assert len(got) == len(ref)
+    for g, r in zip(got, ref):
+        assert g.dtype == np.float64 and g.shape == (cam.height, cam.width)
+        assert np.abs(g - r).max() < 1e-6 * r.max()
+
+
+def test_render_maps_are_computed_once_per_camera_and_cover_the_field_of_view():
+    cam = camera(w=306, h=256)
+    maps = render_maps(cam)
+    assert render_maps(cam) is maps and render_maps(camera(w=306, h=256)) is not maps
+    assert np.array_equal(maps.inside, np.isfinite(cam.pixel_rays[..., 0]))
+    assert maps.d.dtype == np.float32 and len(maps.d) == maps.inside.sum()
+    assert np.abs(maps.d - cam.pixel_rays[maps.inside]).max() < 1e-7
+    # each frame is orthonormal and perpendicular to its ray
+    for a, b in ((maps.d, maps.x), (maps.d, maps.y), (maps.x, maps.y)):
+        assert np.abs(np.sum(a * b, -1)).max() < 1e-6
+    assert np.abs(np.linalg.norm(maps.x, axis=-1) - 1).max() < 1e-6

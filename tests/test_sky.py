@@ -6,11 +6,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from polnav.errors import PolnavError
-from polnav.geometry import direction_ned, rotate_about_axis, wrap_axial, zenith_azimuth_ned
+from polnav.geometry import direction_ned, euler_zyx_to_matrix, rotate_about_axis, unit, wrap_axial, zenith_azimuth_ned
 from polnav.sky.berry import BerrySky
 from polnav.sky.clouds import CloudySky, fibonacci_hemisphere
-from polnav.sky.luminance import relative_luminance
-from polnav.sky.model import Ground, sky_and_ground
+from polnav.sky.luminance import chord_angle, relative_luminance
+from polnav.sky.model import Ground, SkyModel, ViewFrames, sky_and_ground, sky_and_ground_stokes
+from polnav.sky.unpolarized import UnpolarizedSky
 from polnav.sky.rayleigh import (
     RayleighSky,
     thesis_aop,
@@ -268,3 +269,55 @@ def test_sky_darkens_below_the_horizon_by_the_twilight_factor():
         day = relative_luminance(model, zen, direction_ned(np.deg2rad(80), 0.0))[0]
         night = relative_luminance(model, zen, direction_ned(np.deg2rad(108), 0.0))[0]
         assert day == pytest.approx(1.0) and night == pytest.approx(10 ** (-18 / 2.5))
+
+
+def random_views(n, sun_ned, R_nf, dtype=np.float64, near_sun=0, seed=3):
+    """``n`` random views in a frame F and ``near_sun`` more within about 0.1 deg of the sun,
+    each with a random frame."""
+    g = np.random.default_rng(seed)
+    s_f = R_nf.T @ sun_ned
+    d = unit(np.vstack([g.standard_normal((n, 3)), s_f + 1e-3 * g.standard_normal((near_sun, 3))]))
+    x = unit(np.cross(d, g.standard_normal(d.shape)))
+    return ViewFrames(*(v.astype(dtype) for v in (d, x, np.cross(d, x))), R_nf)
+
+
+@pytest.mark.parametrize("sky", [RayleighSky(), RayleighSky(dop_max=0.6, luminance="uniform"), Ground()],
+                         ids=["rayleigh", "rayleigh-uniform", "ground"])
+def test_closed_form_frame_stokes_equal_the_e_vector_route(sky):
+    """Rayleigh's and the ground's frame_stokes (components of the sun or the down axis in each
+    view's frame) give the Stokes of their E-vector, DoP and intensity in that frame; in float32
+    to 1e-6 of the intensity, next to the sun too."""
+    s = direction_ned(0.7, 2.0)
+    R = euler_zyx_to_matrix(0.3, -0.2, 1.0)
+    views = random_views(20000, s, R, near_sun=2000)
+    ref = SkyModel.frame_stokes(sky, views, s)
+    assert np.abs(sky.frame_stokes(views, s) - ref).max() < 1e-12 * ref[0].max()
+    views32 = random_views(20000, s, R, np.float32, near_sun=2000)
+    got = sky.frame_stokes(views32, s)
+    assert got.dtype == np.float32
+    assert np.abs(got - ref).max() < 1e-6 * ref[0].max()
+
+
+def test_frame_stokes_are_the_radiance_stokes_with_the_ground_below_the_horizon():
+    """(Not next to the sun, where Berry's orientation is ill-conditioned: rounding of 1e-16 in
+    the directions there moves its Stokes by 1e-9.)"""
+    s = direction_ned(0.9, 0.4)
+    R = euler_zyx_to_matrix(0.2, 0.5, -1.0)
+    views = random_views(5000, s, R)
+    d_ned, x_ned = views.to_ned(views.d), views.to_ned(views.x)
+    for sky in (RayleighSky(), BerrySky(), CloudySky(RayleighSky(), cover=0.5), UnpolarizedSky(2.0)):
+        for ground in (Ground(), None):
+            ref = sky_and_ground(sky, ground, d_ned, s).stokes(d_ned, x_ned)
+            got = sky_and_ground_stokes(sky, ground, views, s)
+            assert np.abs(got.T - ref).max() < 1e-12 * np.abs(ref).max()
+
+
+def test_the_chord_angle_is_accurate_next_to_the_sun_in_float32():
+    """To the float32 rounding of the directions, from the sun to 90 deg from it (past that the
+    CIE indicatrix is flat and arccos is as good)."""
+    s = direction_ned(0.7, 2.0)
+    g = np.geomspace(1e-5, np.pi / 2, 500)
+    perp = unit(np.cross(s, [0.0, 0.0, 1.0]))
+    d = np.cos(g)[:, None] * s + np.sin(g)[:, None] * perp
+    chord2 = np.sum((d.astype(np.float32) - s.astype(np.float32)) ** 2, axis=-1)
+    assert np.abs(chord_angle(chord2) - g).max() < 3e-7

@@ -3,21 +3,28 @@
 ``ray (camera) --R_nb R_body_camera--> direction (NED) --sky--> E, p, I --lens axes--> image
 Stokes --polarizer--> intensity --sensor--> DN``. Directions below the local horizon see the
 ground (:class:`~polnav.sky.model.Ground`); pixels outside the lens' field of view see nothing.
+
+A frame is rendered from per-camera maps computed once (:func:`render_maps`: the pixels inside
+the field of view, their rays and polarization frames in float32, the lens' Stokes transfer),
+block by block in the camera frame (:meth:`~polnav.sky.model.SkyModel.frame_stokes`). A DoFP
+pixel behind a lens needs only its own analyzer, so its Stokes are taken in the frame of its
+polarizer (``x`` along the polarizer's axis): ``I = ((k1 + k2) S0 + (k1 - k2) S1) / 2``.
 """
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from polnav.camera.camera import Camera
-from polnav.camera.polarizer import analyzer_intensity
+from polnav.camera.polarizer import principal_transmittances
 from polnav.camera.sensor import thesis_gaussian_noise, thesis_speckle_noise
 from polnav.errors import PolnavError
 from polnav.geometry import check_rotation
-from polnav.sky.model import Ground, SkyModel, sky_and_ground
+from polnav.sky.model import Ground, SkyModel, ViewFrames, sky_and_ground_stokes
 
 __all__ = [
     "AUTO_EXPOSURE_FILL",
@@ -26,14 +33,17 @@ __all__ = [
     "RenderedFrames",
     "Scene",
     "auto_exposure",
+    "RenderMaps",
     "camera_to_ned",
     "render_frames",
     "render_intensities",
+    "render_maps",
     "scene_stokes",
 ]
 
-#: Rows rendered at once: bounds the temporaries to a few hundred MB at 2448 columns.
-_CHUNK_PIXELS = 1 << 19
+#: Pixels rendered at once: a block's float32 temporaries stay in the CPU's caches, and
+#: numpy's per-call overhead is spread over enough pixels (2^14 to 2^17 measured within 10 %).
+_CHUNK_PIXELS = 1 << 16
 #: Auto exposure puts the brightest analyzer intensity at this fraction of full well...
 AUTO_EXPOSURE_FILL = 0.8
 #: ...unless that needs more than this many times the exposure that fills it with a daylight
@@ -94,9 +104,74 @@ class RenderedFrames:
     exposure_e_per_unit: float
 
 
+@dataclass(frozen=True, eq=False)
+class RenderMaps:
+    """A camera's scene-independent render work (:func:`render_maps`), for its ``n`` pixels
+    inside the field of view (the finite :attr:`~polnav.camera.camera.Camera.pixel_rays`):
+    ``inside`` ``(H, W)``, True there (the pixels in row-major order); ``d`` ``(n, 3)`` their
+    rays and ``x``, ``y = d x x`` the frames their Stokes are taken in, float32 (camera frame);
+    ``transfer`` the lens' :meth:`~polnav.camera.lens.LensModel.stokes_transfer` as planar
+    float32 ``(3, 3, n)`` (None: identity); ``analyzers`` one ``(cos 2a, sin 2a)`` per image,
+    ``a`` each pixel's polarizer angle in that frame (numbers, or ``(n,)`` float32 for a DoFP
+    mosaic behind a mirror)."""
+
+    inside: NDArray[np.bool_]
+    d: NDArray[np.float32]
+    x: NDArray[np.float32]
+    y: NDArray[np.float32]
+    transfer: NDArray[np.float32] | None
+    analyzers: list[tuple[float | NDArray[np.float32], float | NDArray[np.float32]]]
+
+
+_MAPS: weakref.WeakKeyDictionary[Camera, RenderMaps] = weakref.WeakKeyDictionary()
+
+
+def render_maps(camera: Camera) -> RenderMaps:
+    """The camera's :class:`RenderMaps`, computed on first use and cached with the camera.
+
+    A lens without a Stokes transfer and a DoFP mosaic: each pixel's frame is its polarizer's,
+    ``x = cos a a_x + sin a a_y``, ``y = cos a a_y - sin a a_x`` (``a_x``, ``a_y = d x a_x`` the
+    lens' :attr:`~polnav.camera.camera.Camera.pixel_axes`), analyzed at angle 0. Otherwise the
+    frame is ``(a_x, a_y)`` and each image's polarizer angles are the layout's."""
+    maps = _MAPS.get(camera)
+    if maps is None:
+        maps = _MAPS.setdefault(camera, _build_maps(camera))
+    return maps
+
+
+def _build_maps(camera: Camera) -> RenderMaps:
+    inside = np.isfinite(camera.pixel_rays[..., 0])
+    index = np.flatnonzero(inside)
+    d = camera.pixel_rays.reshape(-1, 3)[index]
+    ax = camera.pixel_axes.reshape(-1, 3)[index]
+    ay = np.cross(d, ax)
+    transfer = camera.lens.stokes_transfer(d) if len(d) else None
+    if camera.is_dofp:
+        a = camera.layout.angle_map(camera.height, camera.width).reshape(-1)[index]
+        c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+        if transfer is None:
+            ax, ay = c * ax + s * ay, c * ay - s * ax
+            analyzers = [(1.0, 0.0)]
+        else:
+            analyzers = [(np.cos(2 * a).astype(np.float32), np.sin(2 * a).astype(np.float32))]
+    else:
+        analyzers = [(float(np.cos(2 * a)), float(np.sin(2 * a))) for a in camera.layout.angles_rad]
+    planar = None if transfer is None else np.ascontiguousarray(np.moveaxis(transfer, 0, -1), dtype=np.float32)
+    f32 = [np.ascontiguousarray(v, dtype=np.float32) for v in (d, ax, ay)]
+    return RenderMaps(inside, *f32, planar, analyzers)
+
+
 def camera_to_ned(camera: Camera, scene: Scene) -> NDArray[np.float64]:
     """``R_nc = R_nb @ R_body_camera``: camera vectors to NED."""
     return scene.R_nb @ camera.R_body_camera
+
+
+def _frame_stokes(scene: Scene, R_nc: NDArray, d: NDArray, x: NDArray, y: NDArray,
+                  transfer: NDArray | None) -> NDArray:
+    """Stokes ``(3, n)`` behind the lens along camera rays ``d`` in the frames ``(x, y)`` (camera
+    frame, their dtype): the scene's sky and ground, then the planar ``(3, 3, n)`` transfer."""
+    s = sky_and_ground_stokes(scene.sky, scene.ground, ViewFrames(d, x, y, R_nc), scene.sun_ned)
+    return s if transfer is None else np.einsum("ijn,jn->in", transfer, s)
 
 
 def scene_stokes(camera: Camera, scene: Scene, rays_camera: ArrayLike,
@@ -104,37 +179,56 @@ def scene_stokes(camera: Camera, scene: Scene, rays_camera: ArrayLike,
     """Image-frame Stokes ``(..., 3)`` seen along camera rays ``(..., 3)``; 0 where a ray is NaN
     (outside the field of view). ``axes_camera``: the rays' polarization axes if already known.
     The lens' :meth:`~polnav.camera.lens.LensModel.stokes_transfer` (a mirror's reflection)
-    is applied when it has one."""
+    is applied when it has one. Computed in float64 (the reference the render is checked against)."""
     rays = np.asarray(rays_camera, dtype=np.float64)
     shape = rays.shape[:-1]
     flat = rays.reshape(-1, 3)
-    flat_axes = None if axes_camera is None else np.asarray(axes_camera, dtype=np.float64).reshape(-1, 3)
+    ok = np.isfinite(flat[:, 0])
     out = np.zeros((len(flat), 3))
+    if not ok.any():
+        return out.reshape(shape + (3,))
+    d = flat[ok]
+    ax = camera.lens.polarization_axes(d) if axes_camera is None else np.asarray(axes_camera, np.float64).reshape(-1, 3)[ok]
+    ay = np.cross(d, ax)
+    transfer = camera.lens.stokes_transfer(d)
+    planar = None if transfer is None else np.moveaxis(transfer, 0, -1)
     R_nc = camera_to_ned(camera, scene)
-    for start in range(0, len(flat), _CHUNK_PIXELS):
-        r = flat[start:start + _CHUNK_PIXELS]
-        ok = np.isfinite(r[:, 0])
-        if not ok.any():
-            continue
-        d = r[ok] @ R_nc.T
-        a = camera.lens.polarization_axes(r[ok]) if flat_axes is None else flat_axes[start:start + _CHUNK_PIXELS][ok]
-        axes = a @ R_nc.T
-        rad = sky_and_ground(scene.sky, scene.ground, d, scene.sun_ned)
-        idx = np.flatnonzero(ok) + start
-        stokes = rad.stokes(d, axes)
-        transfer = camera.lens.stokes_transfer(r[ok])
-        out[idx] = stokes if transfer is None else np.einsum("nij,nj->ni", transfer, stokes)
+    idx = np.flatnonzero(ok)
+    for i in range(0, len(d), _CHUNK_PIXELS):
+        sl = slice(i, i + _CHUNK_PIXELS)
+        t = None if planar is None else planar[..., sl]
+        out[idx[sl]] = _frame_stokes(scene, R_nc, d[sl], ax[sl], ay[sl], t).T
     return out.reshape(shape + (3,))
 
 
 def render_intensities(camera: Camera, scene: Scene) -> list[NDArray[np.float64]]:
     """Noise-free intensities behind each pixel's polarizer, in sky radiance units: one
-    ``(H, W)`` mosaic for DoFP (each pixel its own ray and angle), one image per angle for a stack."""
-    er = camera.sensor.extinction_ratio
-    s = scene_stokes(camera, scene, camera.pixel_rays, camera.pixel_axes)
-    if camera.is_dofp:
-        return [analyzer_intensity(s, camera.layout.angle_map(camera.height, camera.width), er)]
-    return [analyzer_intensity(s, a, er) for a in camera.layout.angles_rad]
+    ``(H, W)`` mosaic for DoFP (each pixel its own ray and angle), one image per angle for a
+    stack. :func:`analyzer_intensity <polnav.camera.polarizer.analyzer_intensity>`'s
+    ``I = ((k1 + k2) S0 + (k1 - k2)(S1 cos 2a + S2 sin 2a)) / 2`` on the Stokes of
+    :func:`render_maps`' frames, computed in float32 (relative error ~1e-6)."""
+    maps = render_maps(camera)
+    k1, k2 = principal_transmittances(camera.sensor.extinction_ratio)
+    even, odd = 0.5 * (k1 + k2), 0.5 * (k1 - k2)
+    R_nc = camera_to_ned(camera, scene)
+    n = len(maps.d)
+    values = np.empty((len(maps.analyzers), n), dtype=np.float32)
+    for i in range(0, n, _CHUNK_PIXELS):
+        sl = slice(i, i + _CHUNK_PIXELS)
+        t = None if maps.transfer is None else maps.transfer[..., sl]
+        s = _frame_stokes(scene, R_nc, maps.d[sl], maps.x[sl], maps.y[sl], t)
+        for out, analyzer in zip(values[:, sl], maps.analyzers):
+            c2, s2 = (v if np.ndim(v) == 0 else v[sl] for v in analyzer)
+            np.multiply(s[1], c2, out=out)
+            out += s[2] * s2
+            out *= odd
+            out += even * s[0]
+    images = []
+    for v in values:
+        img = np.zeros((camera.height, camera.width))
+        img[maps.inside] = v
+        images.append(img)
+    return images
 
 
 def auto_exposure(camera: Camera, intensities: list[NDArray]) -> float:

@@ -19,11 +19,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from polnav.geometry import wrap_axial
-from polnav.sky.luminance import check_sky_parameters, relative_luminance
+from polnav.sky.luminance import check_sky_parameters, chord_angle, luminance_at, relative_luminance
 from polnav.sky.model import (
     SkyModel,
     SkyRadiance,
+    ViewFrames,
     check_directions,
+    check_sun,
+    cross_e_stokes,
     rayleigh_dop,
     rayleigh_e_vector,
 )
@@ -56,6 +59,28 @@ class RayleighSky(SkyModel):
             rayleigh_dop(d @ s, self.dop_max),
             relative_luminance(self.luminance, d, s),
         )
+
+    def frame_stokes(self, views: ViewFrames, sun_ned: ArrayLike) -> NDArray:
+        """:meth:`SkyModel.frame_stokes` in closed form, from the sun's components in each view's
+        frame ``(d, x, y)``, ``s = c d + sx x + sy y``: the E-vector is along ``s x d`` and
+        ``p / |s x d|^2 = p_max / (1 + c^2)`` (eq. 4.20), so
+        :func:`~polnav.sky.model.cross_e_stokes` with ``v = s``, ``k = I p_max / (1 + c^2)`` (no
+        special case at the sun); the angle from the sun from the chord
+        ``|d - s|^2 = (1 - c)^2 + sx^2 + sy^2``."""
+        s_ned = check_sun(sun_ned)
+        s = views.in_frame(s_ned)
+        c, sx, sy = views.d @ s, views.x @ s, views.y @ s
+        chord2 = 1.0 - c
+        chord2 *= chord2
+        chord2 += sx * sx
+        chord2 += sy * sy
+        intensity = luminance_at(self.luminance, views.d @ views.in_frame([0.0, 0.0, -1.0]), chord_angle(chord2), c,
+                                 s_ned)
+        k = c * c
+        k += 1.0
+        np.divide(intensity, k, out=k)
+        k *= self.dop_max
+        return cross_e_stokes(sx, sy, intensity, k)
 
 
 def thesis_local_frame(zenith_rad: ArrayLike, azimuth_rad: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
