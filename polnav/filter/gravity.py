@@ -202,8 +202,15 @@ class GravityAverager:
             return None
         tau = cfg.gravity_tau_s
         # the bias error across the average (a bias along it does not tilt it)
-        Tb = np.array(tangent_s((mx / n, my / n, mz / n))).T
-        sb2 = float(np.linalg.eigvalsh(Tb.T @ P_bb @ Tb)[-1])
+        (ax, ay, az), (bx, by, bz) = tangent_s((mx / n, my / n, mz / n))
+        (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = P_bb.tolist()
+        pa = (p00 * ax + p01 * ay + p02 * az, p10 * ax + p11 * ay + p12 * az, p20 * ax + p21 * ay + p22 * az)
+        pb = (p00 * bx + p01 * by + p02 * bz, p10 * bx + p11 * by + p12 * bz, p20 * bx + p21 * by + p22 * bz)
+        saa = ax * pa[0] + ay * pa[1] + az * pa[2]
+        sab = 0.5 * ((ax * pb[0] + ay * pb[1] + az * pb[2]) + (bx * pa[0] + by * pa[1] + bz * pa[2]))
+        sbb = bx * pb[0] + by * pb[1] + bz * pb[2]
+        # the larger eigenvalue of T.T P_bb T, in closed form
+        sb2 = 0.5 * (saa + sbb) + math.sqrt((0.5 * (saa - sbb)) ** 2 + sab * sab)
         wn = math.sqrt(wb[0] ** 2 + wb[1] ** 2 + wb[2] ** 2)
         if ve == cfg.gravity_implied_speed_m_s:  # no compensated sample
             turn = math.atan(cfg.gravity_sigma_rad * wn / cfg.gravity_rate_tol_rad_s)

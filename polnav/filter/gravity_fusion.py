@@ -116,6 +116,6 @@ class GravityFusion:
             if not self._replaying:
                 self._health["gravity_skipped"] += 1
             return False
-        m = gravity_model(np.array(grav.state.mean), math.sqrt(res[0]))
+        m = gravity_model(grav.state.mean, math.sqrt(res[0]), checked=True)  # (the average is not zero: res)
         self._last_down = (t, m.m)
         return self._fuse_now("gravity", m, record=False)
