@@ -246,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--filter", choices=("ekf", "ukf"), default="ekf", help="attitude filter (default ekf)")
     p.add_argument("--send", choices=("odometry", "gps-input"), default="odometry",
                    help="ODOMETRY (ArduPilot: LOCAL_FRD/BODY_FRD; PX4: LOCAL_NED, VISION), or the heading in "
-                   "GPS_INPUT's yaw (default odometry)")
+                   "GPS_INPUT's yaw, which neither autopilot fuses as read in its source (default odometry)")
     p.add_argument("--rerun", metavar="spawn|FILE.rrd", help="show the live AoP/DoP images, the sun, the attitude "
                    "and the link's health in a spawned Rerun viewer, or record them to FILE.rrd")
     p.add_argument("--duration", type=_number(0.0, 1e9, lo_open=True), default=None, metavar="S",
@@ -398,16 +398,21 @@ def _write_outputs(res, args: argparse.Namespace) -> None:
 def _cmd_companion(args: argparse.Namespace) -> int:
     from polnav.companion import Companion, CompanionOptions
     from polnav.companion.runtime import STATE_AGE_MS
-    from polnav.mavlink import required_params
+    from polnav.mavlink.params import GPS_INPUT_NOT_FUSED, required_params
 
+    gps_input = args.send == "gps-input"
     if args.print_params:
+        if gps_input:
+            print(f"# --send gps-input: {GPS_INPUT_NOT_FUSED}")
         for autopilot, name in (("ardupilot", "ArduPilot"), ("px4", "PX4")):
             print(f"{name} (--send {args.send}):")
-            for prm in required_params(autopilot, camera_delay_ms=STATE_AGE_MS, send=args.send):
+            for prm in required_params(autopilot, attitude_age_ms=STATE_AGE_MS, send=args.send):
                 print(f"  {prm.name} = {prm.value:g}    # {prm.why}")
         return EXIT_OK
     if args.mavlink is None:
         raise PolnavError("--mavlink URI is needed, e.g. --mavlink udpin:0.0.0.0:14550")
+    if gps_input:
+        print(f"polnav companion: warning: {GPS_INPUT_NOT_FUSED}", file=sys.stderr)
     opts = CompanionOptions(mavlink=args.mavlink, camera_path=args.camera, source=args.source,
                             camera_rate_hz=args.camera_rate, kind=args.filter, send=args.send, rerun=args.rerun,
                             duration_s=args.duration)

@@ -46,7 +46,7 @@ def _serve(flavour: str, port: int, duration_s: float, out) -> None:
     """The stand-in in its own process, sending to ``port`` for ``duration_s``; its summary to ``out``."""
     from polnav.mavlink.standin import StandIn
 
-    params = {p.name: p.value for p in required_params(flavour, camera_delay_ms=STATE_AGE_MS, send="odometry")}
+    params = {p.name: p.value for p in required_params(flavour, attitude_age_ms=STATE_AGE_MS, send="odometry")}
     with StandIn(flavour, flight=_flight(duration_s + 5.0), peer=("127.0.0.1", port), params=params) as ap:
         time.sleep(duration_s)
         out.put(ap.summary())

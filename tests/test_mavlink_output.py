@@ -29,7 +29,7 @@ from polnav.mavlink import (
     required_params,
     yaw_error_gradient,
 )
-from polnav.mavlink.standin import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ArduPilotRules, PX4Rules, _yaw
+from polnav.mavlink.standin import ARDUPILOT_DEFAULTS, PX4_DEFAULTS, ArduPilotRules, PX4Rules, euler_yaw
 
 MAV = mav2.MAVLink(None, 1, 197)
 
@@ -41,7 +41,7 @@ def wire(msg):
 
 def rules(autopilot: str, **over):
     base = dict(ARDUPILOT_DEFAULTS if autopilot == "ardupilot" else PX4_DEFAULTS)
-    base.update({p.name: p.value for p in required_params(autopilot, camera_delay_ms=60.0, send="odometry")})
+    base.update({p.name: p.value for p in required_params(autopilot, attitude_age_ms=60.0, send="odometry")})
     base.update(over)
     return ArduPilotRules(base) if autopilot == "ardupilot" else PX4Rules(base)
 
@@ -94,7 +94,8 @@ def test_the_312_yaw_gradient_is_the_derivative_of_px4s_312_yaw(rpy):
     for k in range(3):
         d = np.zeros(3)
         d[k] = h
-        diff = math.remainder(_yaw(q_body_error(q, d), "312") - _yaw(q_body_error(q, -d), "312"), 2 * math.pi)
+        diff = math.remainder(euler_yaw(q_body_error(q, d), "312") - euler_yaw(q_body_error(q, -d), "312"),
+                              2 * math.pi)
         assert diff / (2 * h) == pytest.approx(g[k], abs=1e-6)
 
 
@@ -155,7 +156,7 @@ def test_px4_reads_the_yaw_variance_of_the_sequence_it_uses(rpy):
     v = r.odometry(m2, 10**6 + 50_000)
     assert v.accepted and v.sequence == seq
     assert v.yaw_sigma_rad == pytest.approx(max(math.sqrt(g @ P @ g), math.sqrt(0.05)), rel=1e-6)
-    assert v.yaw_rad == pytest.approx(_yaw(q, seq), abs=1e-6)
+    assert v.yaw_rad == pytest.approx(euler_yaw(q, seq), abs=1e-6)
 
 
 def _tilted(v) -> bool:
@@ -231,24 +232,25 @@ def test_rate_limited_samples_pass_ardupilots_20_ms_rule_despite_jitter(camera_h
 
 
 def test_required_params_for_odometry():
-    ap = {p.name: p.value for p in required_params("ardupilot", camera_delay_ms=72.4, send="odometry")}
+    ap = {p.name: p.value for p in required_params("ardupilot", attitude_age_ms=72.4, send="odometry")}
     assert ap["VISO_TYPE"] == 1 and ap["EK3_SRC1_YAW"] == 6 and ap["VISO_DELAY_MS"] == 72
     assert all(ap[k] != 6 for k in ("EK3_SRC1_POSXY", "EK3_SRC1_VELXY", "EK3_SRC1_POSZ", "EK3_SRC1_VELZ"))
     assert ap["VISO_YAW_M_NSE"] == 0.05 and ap["AHRS_EKF_TYPE"] == 3 and ap["COMPASS_USE"] == 0
-    px = {p.name: p.value for p in required_params("px4", camera_delay_ms=72.4, send="odometry")}
-    assert px["EKF2_EV_CTRL"] == 8 and px["EKF2_MAG_TYPE"] == 5 and px["EKF2_EV_DELAY"] == 72.4
+    px = {p.name: p.value for p in required_params("px4", attitude_age_ms=72.4, send="odometry")}
+    # PX4 maps time_usec, the attitude's own time, through its TIMESYNC: no delay to add
+    assert px["EKF2_EV_CTRL"] == 8 and px["EKF2_MAG_TYPE"] == 5 and px["EKF2_EV_DELAY"] == 0
     assert px["EKF2_EV_NOISE_MD"] == 0 and px["EKF2_HGT_REF"] != 3
-    assert required_params("ardupilot", camera_delay_ms=400, send="odometry")[2].value == 250  # its range
-    for p in required_params("px4", camera_delay_ms=10, send="odometry"):
+    assert required_params("ardupilot", attitude_age_ms=400, send="odometry")[2].value == 250  # its range
+    for p in required_params("px4", attitude_age_ms=10, send="odometry"):
         assert p.why and p.name.isupper()
 
 
 def test_required_params_for_gps_input_say_it_is_not_fused():
-    ap = {p.name: p for p in required_params("ardupilot", camera_delay_ms=50, send="gps-input")}
+    ap = {p.name: p for p in required_params("ardupilot", attitude_age_ms=50, send="gps-input")}
     assert ap["GPS2_TYPE"].value == 14 and ap["EK3_SRC1_YAW"].value == 2 and "Not fused" in ap["EK3_SRC1_YAW"].why
-    assert all("Not fused" in p.why for p in required_params("px4", camera_delay_ms=50, send="gps-input"))
-    for bad in (dict(autopilot="inav"), dict(send="vision"), dict(camera_delay_ms=-1)):
-        args = dict(autopilot="px4", camera_delay_ms=50, send="odometry")
+    assert all("Not fused" in p.why for p in required_params("px4", attitude_age_ms=50, send="gps-input"))
+    for bad in (dict(autopilot="inav"), dict(send="vision"), dict(attitude_age_ms=-1)):
+        args = dict(autopilot="px4", attitude_age_ms=50, send="odometry")
         args.update(bad)
         with pytest.raises(PolnavError):
             required_params(args.pop("autopilot"), **args)

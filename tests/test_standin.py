@@ -161,29 +161,56 @@ def test_good_odometry_is_accepted_with_the_sigma_after_the_floor(stand_in, flav
     else:  # the first EV sample has no predecessor within EV_MAX_INTERVAL: fusion starts with the second
         assert stand_in.accepted == 11 and stand_in.rejected == {"ev_yaw_not_started": 1}
         sigma = max(SIGMA, math.sqrt(0.05))  # EKF2_EVA_NOISE compared with the variance (controlEvYawFusion)
-    for t, yaw, s, truth in stand_in.fused:
-        assert s == pytest.approx(sigma, rel=1e-5)
-        assert abs(math.remainder(yaw - truth, 2 * math.pi)) < 0.05
+    for f in stand_in.fused:
+        assert f.sigma_rad == pytest.approx(sigma, rel=1e-5) and f.sigma_sent_rad == pytest.approx(SIGMA, rel=1e-5)
+        assert abs(math.remainder(f.yaw_rad - f.truth_rad, 2 * math.pi)) < 0.05
     assert stand_in.odometry_sources == {(1, 197): 12}
     assert stand_in.forbidden == []
 
 
-def test_fused_yaw_is_dated_by_the_delay_parameter_in_a_turn(flavour):
-    """A fix 60 ms old when sent (the printed VISO_DELAY_MS / EKF2_EV_DELAY) is dated back to
-    its exposure: its yaw agrees with the truth there even in a turn."""
-    turning = simulate_flight(10.0, 400.0, seed=5, level_start_s=0.0)
-    with StandIn(flavour, flight=turning) as s:
+TURNING = simulate_flight(10.0, 400.0, seed=5, level_start_s=0.0)
+TURN_RATE = np.abs(np.diff(TURNING.yaw)).max() * TURNING.imu_rate_hz
+
+
+def send_old_attitudes(c, s: StandIn, n: int = 16, age_s: float = 0.060) -> list[float]:
+    """``n`` ODOMETRY at 20 Hz carrying the attitude of ``age_s`` ago, stamped with that time on
+    the client's clock (as the companion stamps the attitude's time); the yaw errors fused."""
+    for _ in range(n):
+        q = TURNING.q_at(s.flight_s() - age_s)[0]
+        c.mav.send(odometry_message(c.mav, s.flavour, int((time.monotonic() - age_s) * 1e6), q, P_BODY, 80, 0))
+        time.sleep(0.05)
+    settle(s, n)
+    return [abs(math.remainder(f.yaw_rad - f.truth_rad, 2 * math.pi)) for f in s.fused]
+
+
+@pytest.mark.parametrize("flavour,params", [("ardupilot", None), ("px4", {"EKF2_EV_DELAY": 60.0})])
+def test_fused_yaw_is_dated_by_the_delay_parameter_in_a_turn(flavour, params):
+    """An attitude 60 ms old when sent is dated back by VISO_DELAY_MS (ArduPilot: from its
+    jitter-corrected arrival) or, before PX4's own TIMESYNC has converged, by EKF2_EV_DELAY from
+    its arrival: its yaw agrees with the truth there even in a turn."""
+    with StandIn(flavour, flight=TURNING, params=params) as s:
         c = client(s)
         time.sleep(0.2)
-        for _ in range(16):
-            q = turning.q_at(s.flight_s() - 0.060)[0]
-            c.mav.send(odometry_message(c.mav, flavour, int(time.monotonic() * 1e6), q, P_BODY, 80, 0))
-            time.sleep(0.05)
-        settle(s, 16)
-        rate = np.abs(np.diff(turning.yaw)).max() * turning.imu_rate_hz
-        errors = [abs(math.remainder(yaw - truth, 2 * math.pi)) for _, yaw, _, truth in s.fused]
-        assert len(errors) >= 15 and rate > math.radians(5.0)
-        assert max(errors) < rate * 0.012  # the transport's few ms, not the 60 ms
+        errors = send_old_attitudes(c, s)
+        assert len(errors) >= 15 and TURN_RATE > math.radians(5.0)
+        assert max(errors) < TURN_RATE * 0.012  # the transport's few ms, not the 60 ms
+        assert s.summary()["px4_timesync_converged"] in (None, False)
+
+
+def test_px4_dates_odometry_by_its_time_usec_once_its_timesync_has_converged():
+    """PX4 streams TIMESYNC requests; answered, its Timesync converges and ODOMETRY is dated at
+    its ``time_usec`` on PX4's clock: with EKF2_EV_DELAY 0 as printed, right even in a turn."""
+    with StandIn("px4", flight=TURNING, params={"TIMESYNC_CONVERGENCE": 15}) as s:
+        c = client(s)
+        assert request(c, 111, 20.0) == mav2.MAV_RESULT_ACCEPTED
+        end = time.monotonic() + 1.2
+        while time.monotonic() < end:  # answer PX4's requests as the companion's link does
+            m = c.recv_match(type="TIMESYNC", blocking=True, timeout=0.1)
+            if m is not None and m.tc1 == 0:
+                c.mav.timesync_send(time.monotonic_ns(), m.ts1)
+        assert s.summary()["px4_timesync_converged"] and s.params["EKF2_EV_DELAY"] == 0
+        errors = send_old_attitudes(c, s)
+        assert len(errors) >= 15 and max(errors) < TURN_RATE * 0.012
 
 
 ARDUPILOT_BAD = [

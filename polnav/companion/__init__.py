@@ -5,8 +5,8 @@ frame sources (:mod:`~polnav.companion.sources`), the autopilot's reports on the
 health and status (:mod:`~polnav.companion.health`) and the live recording
 (:mod:`~polnav.companion.live_view`, imported on its own: it loads Rerun)."""
 
-from polnav.companion.runtime import SEND_KINDS, Companion, CompanionOptions
+from polnav.companion.runtime import Companion, CompanionOptions
 from polnav.companion.sources import SOURCE_KINDS, FrameSource, RecordedSource, SimSource, VideoSource, open_source
 
-__all__ = ["SEND_KINDS", "SOURCE_KINDS", "Companion", "CompanionOptions", "FrameSource", "RecordedSource",
+__all__ = ["SOURCE_KINDS", "Companion", "CompanionOptions", "FrameSource", "RecordedSource",
            "SimSource", "VideoSource", "open_source"]

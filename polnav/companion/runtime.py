@@ -48,20 +48,23 @@ from polnav.filter import AttitudeFilter
 from polnav.io import read_camera
 from polnav.mavlink.link import Link, LinkEvent
 from polnav.mavlink.output import RateLimiter, gps_input_yaw_message, odometry_message
+from polnav.mavlink.params import SENDS
 from polnav.pipeline import CompassStage, FrameEvent, ImuSample, Pipeline
 from polnav.replay.compare import euler_sigma_deg
 from polnav.replay.sources import pattern_image
 
-__all__ = ["BETWEEN_FIXES_HZ", "FIX_VALID_S", "MAX_FIX_AGE_S", "MAX_IMU_GAP_S", "SENT_TIME_SIGMA_S", "SEND_KINDS", "STATE_AGE_MS", "Companion", "CompanionOptions"]
+__all__ = ["BETWEEN_FIXES_HZ", "FIX_VALID_S", "MAX_FIX_AGE_S", "MAX_IMU_GAP_S", "SENT_TIME_SIGMA_S", "STATE_AGE_MS",
+           "Companion", "CompanionOptions"]
 
-SEND_KINDS = ("odometry", "gps-input")
 #: an IMU gap (s, sample time) beyond which the filter starts again rather than bridge it
 MAX_IMU_GAP_S = 0.5
 #: no IMU sample for this long (s, arrival) while the link is up: the stream has stopped
 IMU_STOPPED_S = 1.0
-#: how old (ms) the attitude sent is when it goes out: the filter's at its latest IMU sample,
-#: which the autopilot's transport and the link's loop have delayed (measured: the summary's
-#: ``state_age_p50_s``); the delay the autopilot's parameters are given for --print-params
+#: how old (ms) the attitude sent is when the autopilot receives it, from the time it is valid
+#: at (ODOMETRY's ``time_usec``: the filter's latest IMU sample, which the autopilot's transport
+#: and the link's loop have delayed; measured to the wire: the summary's ``state_age_p50_s``, 2-5
+#: ms here): ArduPilot's ``VISO_DELAY_MS`` in --print-params (PX4 needs none,
+#: :func:`polnav.mavlink.params.required_params`)
 STATE_AGE_MS = 5.0
 #: the attitude goes out this often between fixes (s^-1), so that neither autopilot finds its
 #: source stale (ArduPilot after 300 ms, ``AP_VisualOdom_MAV::healthy``; PX4's EV yaw stops after
@@ -101,8 +104,8 @@ class CompanionOptions:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.send not in SEND_KINDS:
-            raise PolnavError(f"--send is one of {', '.join(SEND_KINDS)}, got {self.send!r}")
+        if self.send not in SENDS:
+            raise PolnavError(f"--send is one of {', '.join(SENDS)}, got {self.send!r}")
 
     def camera(self) -> Camera:
         return read_camera(self.camera_path) if self.camera_path else Camera(default_fisheye_spec(1224, 1024))
@@ -120,19 +123,22 @@ class Companion:
         self.camera = options.camera() if camera is None else camera
         self.telemetry = Telemetry()
         stage = CompassStage(self.camera, self.telemetry.ephemeris)
-        warm_up(stage, options.kind)
+        # what the user named is opened before the warm-up, so that a bad link, source or recording is said at once
         self.link = Link(options.mavlink, imu_rate_hz=options.imu_rate_hz) if link is None else link
+        self.view = None
         try:
             self.source = source if source is not None else open_source(
                 options.source, self.camera, attitude=self.telemetry.attitude, ephemeris=self.telemetry.ephemeris,
-                rate_hz=options.camera_rate_hz, seed=options.seed)
-            self.view = None
+                rate_hz=options.camera_rate_hz, seed=options.seed, clock=self.link.now)
             if options.rerun:
                 from polnav.companion.live_view import LiveView
 
                 self.view = LiveView(options.rerun)
+            warm_up(stage, options.kind)
         except BaseException:
             self.link.close()
+            if self.view is not None:
+                self.view.close()
             raise
         self.worker = CompassWorker(stage, after=self._after_fix if self.view else None, clock=self.link.now)
         self.counters = Counters()
@@ -402,12 +408,14 @@ class Companion:
 
     # -- the end -------------------------------------------------------------------------------
     def summary(self, duration_s: float, interrupted: bool = False) -> dict[str, Any]:
-        """What was done: counts, the link's counters, what it sent, the latency from exposure to
-        the wire (p50, p99, s) and the age of the attitude sent (p50), the compass worker's counts and the last status."""
+        """What was done: the filter and the message sent, counts, the link's counters, what it
+        sent, the latency from exposure to the wire (p50, p99, s) and the age of the attitude sent
+        (p50), the compass worker's counts and the last status."""
         lat, age = np.asarray(self.latency_s), np.asarray(self.state_age_s)
         link = self.link
         return {
-            "duration_s": duration_s, "interrupted": interrupted,
+            "duration_s": duration_s, "interrupted": interrupted, "filter": self.options.kind,
+            "send": self.options.send,
             "autopilot": None if link.autopilot is None else {"kind": link.autopilot.kind,
                                                               "system": link.autopilot.system},
             "counts": dict(self.counters.values), "compass": dict(self.worker.counts),

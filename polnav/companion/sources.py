@@ -2,7 +2,7 @@
 
 A :class:`FrameSource` is an iterator of ``(t_exposure, frames)``: the exposure time in seconds
 on the companion's monotonic clock (the clock the link stamps the autopilot's IMU on, through
-the time sync) and the exposure's raw frames as the camera file describes them (one DoFP mosaic,
+the time sync; ``time.monotonic()`` unless the link is given another) and the exposure's raw frames as the camera file describes them (one DoFP mosaic,
 or one image per polarizer angle, at the camera's size and bit depth). It paces itself (a real
 camera blocks until its next frame) and ends when :meth:`FrameSource.close` is called or it has
 no more frames. :func:`open_source` makes one from the command line's ``--source``:
@@ -155,7 +155,12 @@ class VideoSource(_Paced):
 
         super().__init__(clock)
         self.camera = camera
-        self._cap = cv2.VideoCapture(int(target) if target.isdigit() else target)
+        quiet, level = cv2.utils.logging, cv2.utils.logging.getLogLevel()
+        quiet.setLogLevel(quiet.LOG_LEVEL_SILENT)  # a failure is said below, in one line
+        try:
+            self._cap = cv2.VideoCapture(int(target) if target.isdigit() else target)
+        finally:
+            quiet.setLogLevel(level)
         if not self._cap.isOpened():
             raise PolnavError(f"video:{target}: OpenCV cannot open it (a video file, or a camera index such as 0)")
         ok, first = self._cap.read()
@@ -182,32 +187,37 @@ class VideoSource(_Paced):
 def _sim(camera: Camera, arg: str, ctx: dict[str, Any]) -> FrameSource:
     if arg:
         raise PolnavError(f"--source sim takes no argument, got sim:{arg}")
-    return SimSource(camera, ctx["attitude"], ctx["ephemeris"], ctx["rate_hz"] or 10.0, seed=ctx.get("seed", 0))
+    return SimSource(camera, ctx["attitude"], ctx["ephemeris"], ctx["rate_hz"] or 10.0, clock=ctx["clock"],
+                     seed=ctx["seed"])
 
 
 def _frames(camera: Camera, arg: str, ctx: dict[str, Any]) -> FrameSource:
-    if not arg:
-        raise PolnavError("--source frames:DIR needs the folder of recorded frames")
-    return RecordedSource(camera, arg)
+    if not arg or not Path(arg).is_dir():
+        raise PolnavError(f"--source frames:{arg}: needs the folder of recorded frames, named by their exposure time "
+                          "in integer microseconds")
+    return RecordedSource(camera, arg, clock=ctx["clock"])
 
 
 def _video(camera: Camera, arg: str, ctx: dict[str, Any]) -> FrameSource:
     if not arg:
         raise PolnavError("--source video:PATH_OR_INDEX needs a video file or a camera index")
-    return VideoSource(camera, arg, ctx["rate_hz"])
+    return VideoSource(camera, arg, ctx["rate_hz"], clock=ctx["clock"])
 
 
 #: ``--source`` kind -> factory ``(camera, argument after the colon, context) -> FrameSource``;
 #: the context has ``attitude`` and ``ephemeris`` (functions of the companion time), ``rate_hz``
-#: (``--camera-rate`` or None) and ``seed``
+#: (``--camera-rate`` or None), ``seed`` and ``clock`` (the companion's, s: the one the link
+#: stamps the autopilot's data on, to stamp the exposures on)
 SOURCE_KINDS: dict[str, Callable[[Camera, str, dict[str, Any]], FrameSource]] = {
     "sim": _sim, "frames": _frames, "video": _video}
 
 
-def open_source(spec: str, camera: Camera, **context: Any) -> FrameSource:
+def open_source(spec: str, camera: Camera, *, clock: Callable[[], float] = time.monotonic, seed: int = 0,
+                **context: Any) -> FrameSource:
     """The source ``spec`` names (``sim``, ``frames:DIR``, ``video:PATH_OR_INDEX``; module
-    docstring), or a one-line :class:`PolnavError`."""
+    docstring) on ``clock``, or a one-line :class:`PolnavError`; ``context`` as
+    :data:`SOURCE_KINDS` says."""
     kind, _, arg = spec.partition(":")
     if kind not in SOURCE_KINDS:
         raise PolnavError(f"--source {spec!r}: expected sim, frames:DIR or video:PATH_OR_INDEX")
-    return SOURCE_KINDS[kind](camera, arg, context)
+    return SOURCE_KINDS[kind](camera, arg, {**context, "clock": clock, "seed": seed})

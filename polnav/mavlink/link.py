@@ -16,7 +16,8 @@ the companion's monotonic clock; :attr:`Link.events` says what happened to the l
 * Streams: ``MAV_CMD_SET_MESSAGE_INTERVAL`` (511) for each of :func:`streams_for`, one at a time
   (a ``COMMAND_ACK`` does not say which message it answers), retried, and each outcome reported.
 * Time: ``TIMESYNC`` requests twice a second (:class:`~polnav.mavlink.clock.TimeSync`); the
-  autopilot's own requests are answered with the companion's time.
+  autopilot's own requests (PX4's, asked for at 10 Hz) are answered at once with the companion's
+  time.
 * Faults: no autopilot HEARTBEAT for :data:`LOST_AFTER_S` is a lost link: reported, nothing sent
   but HEARTBEAT, the time sync reset; its return resumes (streams requested again). A reboot (its
   clock going back, in TIMESYNC or a message's boot time) resets the sync and requests the streams
@@ -63,6 +64,8 @@ SENDABLE = frozenset({"HEARTBEAT", "TIMESYNC", "COMMAND_LONG", "ODOMETRY", "GPS_
 #: the autopilot's messages :meth:`Link.poll` hands back
 DATA_MESSAGES = frozenset({"RAW_IMU", "SCALED_IMU", "HIGHRES_IMU", "ATTITUDE", "GLOBAL_POSITION_INT", "GPS_RAW_INT",
                            "SYSTEM_TIME"})
+#: the streams asked of either autopilot beside its IMU (Hz)
+_COMMON_STREAMS = {"ATTITUDE": 50.0, "GLOBAL_POSITION_INT": 5.0, "GPS_RAW_INT": 5.0, "SYSTEM_TIME": 2.0}
 #: the boot-time field of each data message (GPS_RAW_INT's ``time_usec`` may be UNIX time)
 _BOOT_TIME = {"RAW_IMU": ("time_usec", 1e-6), "SCALED_IMU": ("time_boot_ms", 1e-3),
               "HIGHRES_IMU": ("time_usec", 1e-6), "ATTITUDE": ("time_boot_ms", 1e-3),
@@ -72,10 +75,14 @@ _BOOT_TIME = {"RAW_IMU": ("time_usec", 1e-6), "SCALED_IMU": ("time_boot_ms", 1e-
 def streams_for(kind: str, imu_rate_hz: float) -> dict[str, float]:
     """The messages (name -> Hz) to ask ``kind``'s autopilot for: its IMU (ArduPilot's
     ``RAW_IMU``, in SCALED_IMU's units there and stamped in microseconds, ``AP_InertialSensor`` via
-    ``GCS_MAVLINK::send_raw_imu``; PX4's ``HIGHRES_IMU``), the attitude, position and time."""
-    imu = "RAW_IMU" if kind == ARDUPILOT else "HIGHRES_IMU"
-    return {imu: float(imu_rate_hz), "ATTITUDE": 50.0, "GLOBAL_POSITION_INT": 5.0, "GPS_RAW_INT": 5.0,
-            "SYSTEM_TIME": 2.0}
+    ``GCS_MAVLINK::send_raw_imu``; PX4's ``HIGHRES_IMU``), the attitude, position and time; and
+    from PX4 its own TIMESYNC requests at 10 Hz, as it streams them on an onboard link
+    (``MavlinkStreamTimesync``; ``Mavlink::configure_streams_to_default``) but not on a normal
+    one: answered, they make its ``Timesync`` converge, after which it dates ODOMETRY by its
+    ``time_usec`` (``Timesync::sync_stamp``)."""
+    if kind == ARDUPILOT:
+        return {"RAW_IMU": float(imu_rate_hz), **_COMMON_STREAMS}
+    return {"HIGHRES_IMU": float(imu_rate_hz), **_COMMON_STREAMS, "TIMESYNC": 10.0}
 
 
 @dataclass(frozen=True)
@@ -131,7 +138,8 @@ def _connect(uri: str, system: int) -> Any:
         conn = mavutil.mavlink_connection(device, baud=baud, source_system=system, source_component=COMPONENT_ID,
                                           dialect="ardupilotmega", autoreconnect=scheme == "tcp")
     except (OSError, ValueError) as e:
-        raise PolnavError(f"{uri}: cannot open the MAVLink link: {e}") from None
+        why = (e.strerror if isinstance(e, OSError) else None) or str(e) or type(e).__name__
+        raise PolnavError(f"{uri}: cannot open the MAVLink link: {why[0].lower() + why[1:]}") from None
     conn.mav.robust_parsing = True
     return conn
 

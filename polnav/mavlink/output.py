@@ -185,9 +185,14 @@ def odometry_message(mav, autopilot: str, time_usec: int, q_nb: ArrayLike, att_c
     frame, the filter's ``P[:3, :3]``), as ``autopilot`` (``"ardupilot"`` or ``"px4"``) takes it
     (module docstring).
 
-    ``time_usec``: the exposure time on the companion's clock (ArduPilot maps it to its own
-    with its jitter correction, ``GCS_MAVLINK::correct_offboard_timestamp_usec_to_ms``; PX4
-    with its TIMESYNC once converged, else it uses the arrival time, ``Timesync::sync_stamp``).
+    ``time_usec``: the time ``q_nb`` is valid at, on the companion's clock (the filter's latest
+    IMU sample: an attitude propagated past its fix is not the exposure's). ArduPilot maps it to
+    its own clock by the fastest arrival of the last 100 samples
+    (``GCS_MAVLINK::correct_offboard_timestamp_usec_to_ms``, ``JitterCorrection``) and dates the
+    sample ``VISO_DELAY_MS`` before that (``NavEKF3_core::writeExtNavData``): the delay is the
+    attitude's age on arrival. PX4 maps it with its own TIMESYNC once converged, else takes the
+    arrival (``Timesync::sync_stamp``), then ``EKF2_EV_DELAY`` earlier
+    (``EstimatorInterface::setExtVisionData``): the delay is 0 (:mod:`polnav.mavlink.params`).
     ``quality``: 0-100 (1 worst, 100 best, 0 unknown; MAVLink's int8 field). ``reset_counter``:
     bumped on a realignment (both autopilots then reset their yaw to the sample), sent modulo
     256. Position is the placeholder (0, 0, 0) of variance :data:`PLACEHOLDER_POSITION_VAR_M2`;

@@ -8,7 +8,7 @@ API (stable; polnav's end-to-end tests and ``polnav bench pipeline`` use it)::
 
     with StandIn("ardupilot", flight=simulate_flight(30.0, 400.0)) as ap:   # or "px4"
         run_bridge(ap.uri)                   # "udpout:127.0.0.1:<port>"; the bridge speaks first
-        ap.fused                             # [(t_s, yaw_rad, yaw_sigma_rad, truth_yaw_rad), ...]
+        ap.fused                             # [Fused(t_s, yaw_rad, sigma_rad, truth_rad, sigma_sent_rad)]
         ap.accepted, ap.rejected             # int, Counter(reason -> n)
         ap.forbidden                         # [(message type, str(message))]: must stay empty
         ap.summary()                         # all counters as a dict
@@ -19,30 +19,34 @@ API (stable; polnav's end-to-end tests and ``polnav bench pipeline`` use it)::
   it sends there from the start (the bridge then listens with ``udpin:``). ``flight`` defaults to
   a 60 s, 400 Hz flight of seed 0; its time 0 is the stand-in's start, its UTC the flight's
   ``start_time_s``. ``params`` overrides the autopilot parameters the rules read (default:
-  :func:`polnav.mavlink.params.required_params` for ODOMETRY, 60 ms delay, over the defaults in
+  :func:`polnav.mavlink.params.required_params` for ODOMETRY, attitudes 60 ms old, over the defaults in
   :data:`ARDUPILOT_DEFAULTS` / :data:`PX4_DEFAULTS`). ``start()`` / ``stop()`` or ``with``.
 * It sends HEARTBEAT at 1 Hz (ArduPilot: autopilot 3, type quadrotor (2) or ``vehicle``; PX4:
   autopilot 12), answers COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL with COMMAND_ACK by the
   autopilot's rules (:meth:`_set_interval`) and then streams the message at that rate (nothing
   is streamed unrequested: a real autopilot also streams its SRn_ / MAV_n defaults), answers
   TIMESYNC requests (``tc1`` 0) with its boot clock in ns. Streams: ArduPilot SCALED_IMU (26),
-  RAW_IMU (27); PX4 HIGHRES_IMU (105); both ATTITUDE (30), ATTITUDE_QUATERNION (31),
-  GLOBAL_POSITION_INT (33), GPS_RAW_INT (24), SYSTEM_TIME (2). Its boot clock starts at 0
-  (``time_boot_ms`` / ``time_usec`` since its start); flight data stop when the flight ends.
+  RAW_IMU (27); PX4 HIGHRES_IMU (105) and TIMESYNC (111: its own requests, whose answers drive
+  :class:`PX4Timesync`); both ATTITUDE (30), ATTITUDE_QUATERNION (31), GLOBAL_POSITION_INT (33),
+  GPS_RAW_INT (24), SYSTEM_TIME (2). Its boot clock starts at 0 (``time_boot_ms`` /
+  ``time_usec`` since its start); flight data stop when the flight ends.
 * Faults: :meth:`reboot` (boot clock back to 0, streams and estimator state forgotten),
   :meth:`drop_link` (neither sends nor hears for S s), :meth:`inject_nan` (NaN in the float
   fields for S s), :meth:`stop_imu`, :meth:`add_second_autopilot` (another system id's
   HEARTBEAT and a wrong ATTITUDE), :meth:`send_foreign` (garbage, MAVLink 1, a bad CRC, another
   vehicle, a truncated frame).
 * Records: ``accepted`` / ``rejected`` (every ODOMETRY and GPS_INPUT, reasons below), ``fused``
-  (t = flight time (s) the autopilot assigns the sample, the yaw and sigma it fuses after its
-  floor, the true yaw at that time in the same Euler sequence), ``forbidden`` (state-changing
-  messages: COMMAND_LONG/INT other than SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL,
-  REQUEST_MESSAGE; SET_MODE, PARAM_SET, MISSION_*, setpoints, RC override, origin/home),
+  (:class:`Fused`: the flight time (s) the autopilot dates the sample at, the yaw and sigma it
+  fuses after its floor, the true yaw then in the same Euler sequence, and the yaw sigma the
+  message carried as the autopilot reads it), ``last_received`` (the last message of each type),
+  ``forbidden`` (state-changing messages: COMMAND_LONG/INT other than SET_MESSAGE_INTERVAL,
+  GET_MESSAGE_INTERVAL, REQUEST_MESSAGE; SET_MODE, PARAM_SET, MISSION_*, setpoints, RC override,
+  origin/home),
   ``received`` (Counter of message types), ``heartbeats`` ({(sysid, compid): (type,
   autopilot)}), ``odometry_sources`` (Counter of (sysid, compid)), ``interval_requests``
   ([(msg_id, interval_us, result)]), ``statustexts``, ``named_values``, ``bad_data``,
-  ``timesync_answered``, ``resets``.
+  ``timesync_answered``, ``resets``; ``summary()`` also says whether PX4's own Timesync has
+  converged (it then dates ODOMETRY by its ``time_usec``).
 
 The rules (:class:`ArduPilotRules`, :class:`PX4Rules`) model what the source does with a
 message up to the EKF's buffer and fusion control; not the EKF state itself (no innovation
@@ -59,6 +63,7 @@ import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v10 import ardupilotmega as mav1
@@ -67,7 +72,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from polnav.mavlink.params import required_params
 from polnav.sim import Flight, simulate_flight
 
-__all__ = ["ARDUPILOT_DEFAULTS", "FLAVOURS", "PX4_DEFAULTS", "ArduPilotRules", "PX4Rules", "StandIn", "Verdict"]
+__all__ = ["ARDUPILOT_DEFAULTS", "FLAVOURS", "PX4_DEFAULTS", "ArduPilotRules", "Fused", "PX4Rules", "PX4Timesync",
+           "StandIn", "Verdict", "euler_yaw", "free_udp_port"]
 
 FLAVOURS = ("ardupilot", "px4")
 
@@ -77,16 +83,18 @@ ARDUPILOT_DEFAULTS = {"VISO_TYPE": 0, "VISO_DELAY_MS": 10, "VISO_POS_M_NSE": 0.2
                       "VISO_QUAL_MIN": 0, "EK3_SRC1_YAW": 1, "EK3_SRC1_POSXY": 3, "GPS2_TYPE": 0,
                       "EKF_DT_S": 0.0025}
 #: PX4 parameters the rules read (params_external_vision.yaml, params_magnetometer.yaml), plus
-#: EKF2's step (s, EKF2_PREDICT_US 10 ms) and its minimum observation spacing (s, about the
+#: EKF2's step (s, EKF2_PREDICT_US 10 ms), its minimum observation spacing (s, about the
 #: 200 ms delay horizon over the observation buffer's 19 intervals,
-#: EstimatorInterface::setExtVisionData)
+#: EstimatorInterface::setExtVisionData) and the exchanges its Timesync needs to converge
+#: (``CONVERGENCE_WINDOW``, Timesync.hpp; lower it to see the converged dating in a short test)
 PX4_DEFAULTS = {"EKF2_EV_CTRL": 0, "EKF2_EV_DELAY": 0.0, "EKF2_EV_NOISE_MD": 0, "EKF2_EVA_NOISE": 0.1,
-                "EKF2_EV_QMIN": 0, "EKF2_MAG_TYPE": 0, "EKF_DT_S": 0.01, "MIN_OBS_INTERVAL_S": 0.010}
+                "EKF2_EV_QMIN": 0, "EKF2_MAG_TYPE": 0, "EKF_DT_S": 0.01, "MIN_OBS_INTERVAL_S": 0.010,
+                "TIMESYNC_CONVERGENCE": 500}
 
 _DEG = math.pi / 180.0
 G = 9.80665
 _MAG_NED_GAUSS = np.array([0.21, 0.0, 0.43])  # a mid-latitude field, for the IMU messages' magnetometer
-_STREAMS = {"ardupilot": (26, 27, 30, 31, 33, 24, 2), "px4": (105, 30, 31, 33, 24, 2)}
+_STREAMS = {"ardupilot": (26, 27, 30, 31, 33, 24, 2), "px4": (105, 111, 30, 31, 33, 24, 2)}
 _IMU_IDS = frozenset((26, 27, 105))
 _HARMLESS_COMMANDS = frozenset((mav2.MAV_CMD_SET_MESSAGE_INTERVAL, mav2.MAV_CMD_GET_MESSAGE_INTERVAL,
                                 mav2.MAV_CMD_REQUEST_MESSAGE))
@@ -101,7 +109,8 @@ _FORBIDDEN_TYPES = frozenset((
 class Verdict:
     """What the autopilot does with one sample: ``accepted`` into its yaw fusion or not and why
     (``reason``, "" when accepted); the yaw (rad) and its sigma (rad, after the floor) it fuses
-    and the time on its boot clock (s) it assigns the sample; the Euler ``sequence`` of the yaw."""
+    and the time on its boot clock (s) it assigns the sample; the Euler ``sequence`` of the yaw;
+    the yaw sigma the message carried as the autopilot reads it, before its floor (rad)."""
 
     accepted: bool
     reason: str = ""
@@ -109,13 +118,34 @@ class Verdict:
     yaw_sigma_rad: float = math.nan
     t_boot_s: float = math.nan
     sequence: str = "321"
+    sigma_sent_rad: float = math.nan
+
+
+class Fused(NamedTuple):
+    """A sample fused: the flight time (s) the autopilot dates it at, its yaw and the sigma fused
+    (rad, after the floor), the true yaw at that time in the same sequence, and the yaw sigma the
+    message carried (rad, :attr:`Verdict.sigma_sent_rad`)."""
+
+    t_s: float
+    yaw_rad: float
+    sigma_rad: float
+    truth_rad: float
+    sigma_sent_rad: float
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port free on ``host`` now, for a companion to listen on (``udpin:HOST:PORT``) with
+    the stand-in's ``peer=(host, port)``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
 
 
 def _rejected(reason: str) -> Verdict:
     return Verdict(False, reason)
 
 
-def _yaw(q, sequence: str) -> float:
+def euler_yaw(q, sequence: str) -> float:
     """The yaw of ``q`` (w, x, y, z) in ``sequence``: 3-2-1 ``atan2(R10, R00)``, 3-1-2
     ``atan2(-R01, R11)`` (PX4 EKF ``utils.hpp``; ArduPilot ``Quaternion::to_euler``'s yaw is the
     3-2-1 one, ``atan2(2(q0q3 + q1q2), 1 - 2(q2^2 + q3^2))``)."""
@@ -188,6 +218,7 @@ class ArduPilotRules:
         # handle_pose_estimate: constrain_float(angErr, VISO_YAW_M_NSE, 1.5) (NaN: refused here)
         if math.isnan(ang_err) or math.isnan(pos_err):
             return _rejected("nan_covariance")
+        sent = ang_err
         pos_err = min(max(pos_err, p["VISO_POS_M_NSE"]), 100.0)
         ang_err = min(max(ang_err, p["VISO_YAW_M_NSE"]), 1.5)
         self.last_update_s = arrival_us * 1e-6
@@ -204,7 +235,7 @@ class ArduPilotRules:
         if p["EK3_SRC1_YAW"] != 6:
             return _rejected("yaw_source")
         t_ms = time_ms - p["VISO_DELAY_MS"] - int(p["EKF_DT_S"] * 1000) // 2
-        return Verdict(True, "", _yaw(m.q, "321"), max(ang_err, math.radians(5.0)), t_ms * 1e-3)
+        return Verdict(True, "", euler_yaw(m.q, "321"), max(ang_err, math.radians(5.0)), t_ms * 1e-3, "321", sent)
 
     def gps_input(self, m, arrival_us: int) -> Verdict:
         if self.p["GPS2_TYPE"] != 14:
@@ -223,13 +254,65 @@ class ArduPilotRules:
         return now_s - self.last_update_s < 0.3
 
 
+class PX4Timesync:
+    """PX4's ``Timesync`` (``src/lib/timesync/Timesync.cpp``): the companion's clock on PX4's,
+    from the answers to the TIMESYNC requests PX4 streams (``MavlinkStreamTimesync``: ``tc1`` 0,
+    ``ts1`` its boot time in ns). ``update`` takes an answer (``tc1`` the companion's time):
+    round trips of 10 ms or more are not used (``MAX_RTT_SAMPLE``); the offset goes through a
+    double exponential smoothing whose gains move from 0.05 to 0.003 along a sigmoid over
+    ``convergence`` exchanges (``CONVERGENCE_WINDOW``, 500); once converged, more than 10 samples
+    in a row over 100 ms from the estimate reset it (``MAX_DEVIATION_SAMPLE``,
+    ``MAX_CONSECUTIVE_HIGH_DEVIATION``: a time jump on the companion). ``stamp`` is
+    ``sync_stamp``: a companion time on PX4's clock once converged, the arrival before."""
+
+    def __init__(self, convergence: int = 500) -> None:
+        self.convergence = int(convergence)
+        self.reset()
+
+    def reset(self) -> None:
+        """``reset_filter``."""
+        self.sequence = 0
+        self.offset_us = self.skew_us = 0.0
+        self.high_deviation = 0
+
+    @property
+    def converged(self) -> bool:
+        return self.sequence >= self.convergence
+
+    def update(self, now_us: int, tc1_ns: int, ts1_ns: int) -> None:
+        offset = int((ts1_ns // 1000 + now_us - (tc1_ns // 1000) * 2) / 2)  # PX4 minus companion (us)
+        if now_us - ts1_ns // 1000 >= 10_000:
+            return
+        if self.converged and abs(self.offset_us - offset) > 100_000:
+            self.high_deviation += 1
+            if self.high_deviation > 10:
+                self.reset()
+            return
+        gain = 0.003
+        if not self.converged:
+            p = 1.0 - math.exp(0.5 * (1.0 - 1.0 / (1.0 - self.sequence / self.convergence)))
+            gain = p * 0.003 + (1.0 - p) * 0.05
+        if self.sequence == 0:
+            self.offset_us = float(offset)
+        else:
+            prev = self.offset_us
+            self.offset_us = gain * offset + (1.0 - gain) * (self.offset_us + self.skew_us)
+            self.skew_us = gain * (self.offset_us - prev) + (1.0 - gain) * self.skew_us
+        self.sequence += 1
+        self.high_deviation = 0
+
+    def stamp(self, time_usec: int, now_us: int) -> int:
+        """The sample's time on PX4's clock (us)."""
+        return int(time_usec + self.offset_us) if self.converged else now_us
+
+
 class PX4Rules:
     """PX4's path for ODOMETRY (``MavlinkReceiver::handle_message_odometry``,
     ``EKF2::UpdateExtVisionSample``, ``EstimatorInterface::setExtVisionData``,
     ``Ekf::controlExternalVisionFusion`` and ``Ekf::controlEvYawFusion``); GPS_INPUT has no
-    handler. ODOMETRY is stamped with its arrival: PX4's ``Timesync::sync_stamp`` does so until
-    the TIMESYNC round trips it starts itself have converged (``CONVERGENCE_WINDOW``, 500 as
-    quoted from ``Timesync.hpp``), which this stand-in never starts."""
+    handler. ODOMETRY is dated by ``Timesync::sync_stamp(time_usec)`` (:class:`PX4Timesync`):
+    its arrival until PX4's own TIMESYNC with the companion has converged, its ``time_usec`` on
+    PX4's clock after; then ``EKF2_EV_DELAY`` earlier."""
 
     EV_MAX_INTERVAL_S = 0.2  # EV_MAX_INTERVAL (EKF common.h)
 
@@ -241,6 +324,7 @@ class PX4Rules:
         self.active = False
         self.last_fuse_s = -math.inf
         self.resets = 0
+        self.timesync = PX4Timesync(params["TIMESYNC_CONVERGENCE"])
 
     def odometry(self, m, arrival_us: int) -> Verdict:
         p = self.p
@@ -255,15 +339,16 @@ class PX4Rules:
                 and abs(1.0 - norm) <= 1e-5):
             return _rejected("quaternion")  # EKF2::UpdateExtVisionSample orientation_valid
         var = math.nan if m.estimator_type == mav2.MAV_ESTIMATOR_TYPE_NAIVE else float(m.pose_covariance[20])
+        sent = math.sqrt(var) if var >= 0 else math.nan
         eva = p["EKF2_EVA_NOISE"]
         var = max(eva * eva, var) if p["EKF2_EV_NOISE_MD"] == 0 and math.isfinite(var) else eva * eva
-        t = arrival_us * 1e-6 - p["EKF2_EV_DELAY"] * 1e-3 - p["EKF_DT_S"] / 2
+        t = self.timesync.stamp(int(m.time_usec), arrival_us) * 1e-6 - p["EKF2_EV_DELAY"] * 1e-3 - p["EKF_DT_S"] / 2
         if self.newest_s is not None and t < self.newest_s + p["MIN_OBS_INTERVAL_S"]:
             return _rejected("too_soon")  # setExtVisionData
         self.newest_s = t
-        return self._fuse(m, q, var, t, ned)
+        return self._fuse(m, q, var, t, ned, sent)
 
-    def _fuse(self, m, q, var: float, t: float, ned: bool) -> Verdict:
+    def _fuse(self, m, q, var: float, t: float, ned: bool, sent: float) -> Verdict:
         p = self.p
         quality_ok = p["EKF2_EV_QMIN"] <= 0 or m.quality >= p["EKF2_EV_QMIN"]
         if self.active and t - self.prev_s > 2 * self.EV_MAX_INTERVAL_S:
@@ -287,7 +372,7 @@ class PX4Rules:
         seq = _px4_sequence(q)
         obs_var = max(var, p["EKF2_EVA_NOISE"], 0.01**2)  # ev_yaw_control.cpp, as written
         self.last_fuse_s = t
-        return Verdict(True, "", _yaw(q, seq), math.sqrt(obs_var), t, seq)
+        return Verdict(True, "", euler_yaw(q, seq), math.sqrt(obs_var), t, seq, sent)
 
     def gps_input(self, m, arrival_us: int) -> Verdict:
         return _rejected("no_gps_input_handler")  # MavlinkReceiver::handle_message (d96ba2d8)
@@ -320,7 +405,7 @@ class StandIn:
         self.flight = flight if flight is not None else simulate_flight(60.0, 400.0, seed=0)
         self.system_id, self.component_id = system_id, component_id
         base = dict(ARDUPILOT_DEFAULTS if flavour == "ardupilot" else PX4_DEFAULTS)
-        base.update({q.name: q.value for q in required_params(flavour, camera_delay_ms=60.0, send="odometry")})
+        base.update({q.name: q.value for q in required_params(flavour, attitude_age_ms=60.0, send="odometry")})
         base.update(params or {})
         self.params = base
         self.vehicle = vehicle if vehicle is not None else mav2.MAV_TYPE_QUADROTOR
@@ -347,7 +432,8 @@ class StandIn:
         self._rules = self._new_rules()
         self.accepted = 0
         self.rejected: Counter = Counter()
-        self.fused: list[tuple[float, float, float, float]] = []
+        self.fused: list[Fused] = []
+        self.last_received: dict[str, Any] = {}
         self.forbidden: list[tuple[str, str]] = []
         self.received: Counter = Counter()
         self.heartbeats: dict[tuple[int, int], tuple[int, int]] = {}
@@ -451,7 +537,8 @@ class StandIn:
                     "odometry_sources": dict(self.odometry_sources), "streams_hz": {
                         k: 1.0 / v for k, v in self.streams.items() if v > 0},
                     "bad_data": self.bad_data, "timesync_answered": self.timesync_answered,
-                    "reboots": self.reboots, "resets": self.resets}
+                    "reboots": self.reboots, "resets": self.resets,
+                    "px4_timesync_converged": self._rules.timesync.converged if self.flavour == "px4" else None}
 
     # -- the loop -------------------------------------------------------------------------------
     def _new_rules(self):
@@ -492,6 +579,9 @@ class StandIn:
         tf = self.flight_s(now)
         if msg_id == 2:
             self._mav.system_time_send(int((f.start_time_s + tf) * 1e6), int(self.boot_s(now) * 1000) & 0xFFFFFFFF)
+            return
+        if msg_id == 111:  # PX4's own request (MavlinkStreamTimesync)
+            self._mav.timesync_send(0, int(self.boot_s(now) * 1e9))
             return
         if not 0.0 <= tf <= f.t[-1] or (msg_id in _IMU_IDS and now < self._imu_stopped_until):
             return
@@ -559,6 +649,7 @@ class StandIn:
     def _handle(self, m, arrival_us: int) -> None:
         kind = m.get_type()
         self.received[kind] += 1
+        self.last_received[kind] = m
         if kind == "BAD_DATA":
             self.bad_data += 1
         elif kind == "HEARTBEAT":
@@ -573,6 +664,8 @@ class StandIn:
         elif kind == "TIMESYNC" and m.tc1 == 0:
             self._mav.timesync_send(arrival_us * 1000, m.ts1)
             self.timesync_answered += 1
+        elif kind == "TIMESYNC" and self.flavour == "px4":  # an answer to its own (MavlinkTimesync)
+            self._rules.timesync.update(arrival_us, m.tc1, m.ts1)
         elif kind == "STATUSTEXT":
             self.statustexts.append(m.text)
         elif kind == "NAMED_VALUE_FLOAT":
@@ -593,8 +686,8 @@ class StandIn:
         tf = v.t_boot_s + (self._boot0 - self._t0)
         truth = math.nan
         if self.flight.t[0] <= tf <= self.flight.t[-1]:
-            truth = _yaw(self.flight.q_at(tf)[0], v.sequence)
-        self.fused.append((tf, v.yaw_rad, v.yaw_sigma_rad, truth))
+            truth = euler_yaw(self.flight.q_at(tf)[0], v.sequence)
+        self.fused.append(Fused(tf, v.yaw_rad, v.yaw_sigma_rad, truth, v.sigma_sent_rad))
 
     def _set_interval(self, m) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL as each autopilot answers it: ArduPilot
