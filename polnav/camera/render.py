@@ -142,23 +142,24 @@ def render_maps(camera: Camera) -> RenderMaps:
 def _build_maps(camera: Camera) -> RenderMaps:
     inside = np.isfinite(camera.pixel_rays[..., 0])
     index = np.flatnonzero(inside)
-    d = camera.pixel_rays.reshape(-1, 3)[index]
-    ax = camera.pixel_axes.reshape(-1, 3)[index]
+    rays = np.take(camera.pixel_rays.reshape(-1, 3), index, axis=0)
+    transfer = camera.lens.stokes_transfer(rays) if len(index) else None
+    d = rays.astype(np.float32)
+    ax = np.take(camera.pixel_axes.reshape(-1, 3), index, axis=0).astype(np.float32)
     ay = np.cross(d, ax)
-    transfer = camera.lens.stokes_transfer(d) if len(d) else None
     if camera.is_dofp:
-        a = camera.layout.angle_map(camera.height, camera.width).reshape(-1)[index]
-        c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+        a = camera.layout.angles_rad
+        channel = np.take(camera.layout.channel_index_map(camera.height, camera.width).reshape(-1), index)
         if transfer is None:
+            c, s = (np.take(f(a).astype(np.float32), channel)[:, None] for f in (np.cos, np.sin))
             ax, ay = c * ax + s * ay, c * ay - s * ax
             analyzers = [(1.0, 0.0)]
         else:
-            analyzers = [(np.cos(2 * a).astype(np.float32), np.sin(2 * a).astype(np.float32))]
+            analyzers = [tuple(np.take(f(2 * a).astype(np.float32), channel) for f in (np.cos, np.sin))]
     else:
         analyzers = [(float(np.cos(2 * a)), float(np.sin(2 * a))) for a in camera.layout.angles_rad]
     planar = None if transfer is None else np.ascontiguousarray(np.moveaxis(transfer, 0, -1), dtype=np.float32)
-    f32 = [np.ascontiguousarray(v, dtype=np.float32) for v in (d, ax, ay)]
-    return RenderMaps(inside, *f32, planar, analyzers)
+    return RenderMaps(inside, d, ax, ay, planar, analyzers)
 
 
 def camera_to_ned(camera: Camera, scene: Scene) -> NDArray[np.float64]:
