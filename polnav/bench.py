@@ -97,7 +97,12 @@ def _full_frame_setup():
 
 
 def bench_render(repeat: int) -> Rows:
-    """The camera's ray maps (once per camera) and a 2448x2048 DoFP frame rendered."""
+    """The camera's ray maps (once per camera) and a 2448x2048 DoFP frame rendered; then a
+    1224x1024 DoFP frame with sensor noise on one core (:func:`one_core`), the camera's rays and
+    render maps cached: the log replay's ``render`` path and the companion's simulated camera
+    render one per exposure."""
+    from polnav.camera.camera import Camera
+    from polnav.camera.presets import default_fisheye_spec
     from polnav.camera.render import NoiseSpec, render_frames
 
     camera, scene, setup = _full_frame_setup()
@@ -105,6 +110,10 @@ def bench_render(repeat: int) -> Rows:
     for kind in ("none", "sensor"):
         s = best_time(lambda kind=kind: render_frames(camera, scene, NoiseSpec(kind), rng=0), repeat)
         yield f"render 2448x2048 DoFP frame, noise {kind}", f"{s * 1e3:.0f} ms"
+    small = Camera(default_fisheye_spec(1224, 1024))
+    with one_core():
+        s = best_time(lambda: render_frames(small, scene, NoiseSpec("sensor"), rng=0), repeat)  # the warm-up caches
+    yield "render a 1224x1024 DoFP frame with sensor noise (rays cached)", f"{s * 1e3:.0f} ms on one core (target 50 ms)"
 
 
 def bench_stokes(repeat: int) -> Rows:
