@@ -64,10 +64,13 @@ class FisheyeLens(LensModel):
         xd = (uv[:, 0] - self._cx) / self._fx
         yd = (uv[:, 1] - self._cy) / self._fy
         td = np.hypot(xd, yd)
+        rays = np.full((len(td), 3), np.nan)
+        inside = np.flatnonzero(td <= self._max_theta_d)  # the others are outside the FOV (or NaN)
+        td, xd, yd = td[inside], xd[inside], yd[inside]
         theta = invert_increasing(self._theta_d, lambda t: horner(t * t, self._dc),
                                    td, self._max_theta, self._max_theta_d)
         with np.errstate(invalid="ignore", divide="ignore"):
             s = np.where(td > 0, np.sin(theta) / td, 1.0)
-        rays = np.stack([s * xd, s * yd, np.cos(theta)], axis=-1)
-        rays[~np.isfinite(theta)] = np.nan
+        found = np.isfinite(theta)
+        rays[inside[found]] = np.stack([s * xd, s * yd, np.cos(theta)], axis=-1)[found]
         return rays

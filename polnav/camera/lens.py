@@ -228,19 +228,18 @@ def check_image_size(width: int, height: int) -> tuple[int, int]:
 
 
 def _polarization_axes_unit(d: NDArray) -> NDArray:
-    """:meth:`LensModel.polarization_axes` on ``(N, 3)`` rays. For a unit ray the closed form is
-    already unit (``|a|^2 = 1 + dx^2 (1 - c (1 + dz)) = 1``), so only the ray is normalized."""
+    """:meth:`LensModel.polarization_axes` on ``(N, 3)`` rays: ``a = (1 - f dx^2, -f dx dy, -dx)``
+    with ``f = (1 - cos theta) / sin^2 theta`` in its stable form for each hemisphere,
+    ``1 / (1 + dz)`` or ``(1 - dz) / (dx^2 + dy^2)``. For a unit ray the closed form is already
+    unit (``|a|^2 = 1 + dx^2 (1 - f (1 + dz)) = 1``), so only the ray is normalized."""
     with np.errstate(invalid="ignore", divide="ignore"):
         n = np.sqrt(np.einsum("ij,ij->i", d, d))
         dx, dy, dz = d[:, 0] / n, d[:, 1] / n, d[:, 2] / n
-        # (1 - cos theta) cos^2 phi and (1 - cos theta) cos phi sin phi, two stable forms.
         front = dz > -0.5
-        c = 1.0 / (1.0 + np.where(front, dz, 0.0))
         rho2 = dx * dx + dy * dy
-        back = (1.0 - dz) / rho2
-        xx = np.where(front, c * dx * dx, back * dx * dx)
-        xy = np.where(front, c * dx * dy, back * dx * dy)
+        f = np.where(front, 1.0 / (1.0 + np.where(front, dz, 0.0)), (1.0 - dz) / rho2)
+        fx = f * dx
     a = np.empty_like(d)
-    a[:, 0], a[:, 1], a[:, 2] = 1.0 - xx, -xy, -dx
+    a[:, 0], a[:, 1], a[:, 2] = 1.0 - fx * dx, -(fx * dy), -dx
     a[~(n > 0) | (~front & (rho2 == 0))] = np.nan  # zero, or straight back: no azimuth
     return a
