@@ -13,6 +13,22 @@ from polnav.observations import HeadingObservation, RollPitchObservation, SunObs
 TOL = 1e-9
 
 
+def _same_history(ha, hb):
+    """The same rows, kinds and acceptances; the values within TOL (P relative to sqrt(P_ii P_jj))."""
+    a, b = ha.to_arrays(), hb.to_arrays()
+    np.testing.assert_array_equal(a["t"], b["t"])
+    np.testing.assert_array_equal(a["innov_kind"], b["innov_kind"])
+    np.testing.assert_array_equal(a["accepted"], b["accepted"])
+    np.testing.assert_allclose(a["q_nb"], b["q_nb"], rtol=0, atol=TOL)
+    np.testing.assert_allclose(a["gyro_bias"], b["gyro_bias"], rtol=0, atol=TOL)
+    np.testing.assert_allclose(a["innov"], b["innov"], rtol=0, atol=TOL)
+    np.testing.assert_allclose(a["innov_var"], b["innov_var"], rtol=TOL)
+    np.testing.assert_allclose(a["nis"], b["nis"], rtol=TOL)
+    np.testing.assert_allclose(a["test_ratio"], b["test_ratio"], rtol=TOL)
+    d = np.einsum("kii->ki", b["P"])
+    assert np.all(np.abs(a["P"] - b["P"]) <= TOL * np.sqrt(d[:, :, None] * d[:, None, :]))
+
+
 def _scenario(compiled: bool, sensitivity: bool, mode: str) -> AttitudeFilter:
     """Gyro samples with sun, heading, roll/pitch, magnetometer and gravity updates, late ones,
     outliers (rejected) and a run of corrupted sun fixes (a realignment)."""
@@ -54,15 +70,7 @@ def test_compiled_update_is_filterpys(sensitivity, mode):
     np.testing.assert_allclose(fa.gyro_bias, fb.gyro_bias, rtol=0, atol=TOL)
     d = np.diag(fb.P)
     assert np.all(np.abs(fa.P - fb.P) <= TOL * np.sqrt(np.outer(d, d)))
-    a, b = fa.history.to_arrays(), fb.history.to_arrays()
-    np.testing.assert_array_equal(a["t"], b["t"])
-    np.testing.assert_array_equal(a["innov_kind"], b["innov_kind"])
-    np.testing.assert_array_equal(a["accepted"], b["accepted"])
-    np.testing.assert_allclose(a["q_nb"], b["q_nb"], rtol=0, atol=TOL)
-    np.testing.assert_allclose(a["innov"], b["innov"], rtol=0, atol=TOL)
-    np.testing.assert_allclose(a["innov_var"], b["innov_var"], rtol=TOL)
-    np.testing.assert_allclose(a["nis"], b["nis"], rtol=TOL)
-    np.testing.assert_allclose(a["test_ratio"], b["test_ratio"], rtol=TOL)
+    _same_history(fa.history, fb.history)
 
 
 def test_checked_models_are_the_checked_ones():
@@ -83,3 +91,27 @@ def test_checked_models_are_the_checked_ones():
         EulerModel((0, 1), [0.1, 0.2], np.zeros((2, 2)), checked=True)
     with pytest.raises(PolnavError, match="indices"):
         EulerModel((3,), [0.1], [[1.0]])
+
+
+@pytest.mark.parametrize("latency_s, offset_s", [(0.0, 0.0), (0.03, 0.0011)])
+def test_compiled_runs_fuse_the_gravity_average_as_filterpys_update_between_them(latency_s, offset_s):
+    """A replay's blocks: the EKF's kernel fusing the inertial average inside its runs (and the
+    camera's updates, on time or 30 ms late between samples, compiled) against filterpy's
+    update with the runs stopping at each fusion."""
+    from polnav.pipeline import ImuBlock, Pipeline
+    from polnav.sim import simulate_flight, sun_observations
+
+    fl = simulate_flight(8.0, 400.0, seed=3)
+    obs = sorted(sun_observations(fl, 10.0, latency_s=latency_s, t0_s=offset_s, outlier_fraction=0.1, seed=4),
+                 key=lambda o: o.t_arrival)
+    hists = []
+    for compiled in (True, False):
+        f = AttitudeFilter("ekf", history_every=8)
+        f._be.compiled_update = compiled
+        hists.append((Pipeline(f, gravity_every=8).run([ImuBlock(fl.t, fl.gyro_meas, fl.acc_meas)], obs), f))
+    (ha, fa), (hb, fb) = hists
+    assert {k: v for k, v in ha.health.items() if not k.endswith("ratio")} == {
+        k: v for k, v in hb.health.items() if not k.endswith("ratio")}
+    assert ha.health["gravity_accepted"] > 20 and ha.health["sun_rejected"] >= 1
+    _same_history(ha, hb)
+    np.testing.assert_allclose(fa._last_down[1], fb._last_down[1], rtol=0, atol=TOL)

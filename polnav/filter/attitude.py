@@ -31,7 +31,7 @@ from polnav.filter.config import FilterConfig
 from polnav.filter.delay import DelayBuffer, replay, run_to
 from polnav.filter.ekf import ErrorStateEKF
 from polnav.filter.gating import Gating, new_health
-from polnav.filter.gravity import GravityAverage, GravityAverager
+from polnav.filter.gravity import GravityAverage, GravityAverager, variance_params
 from polnav.filter.gravity_fusion import GravityFusion
 from polnav.filter.history import FilterHistory
 from polnav.filter.imu_noise import ImuNoise
@@ -116,10 +116,13 @@ class AttitudeFilter(GravityFusion):
         self.history = FilterHistory()
         self._time_var = cfg.obs_time_var_s2
         self._g = float(cfg.gravity_m_s2)
-        #: the compiled gravity average's parameters: its time constant, the turn term's speed
-        self._gpar = np.array((cfg.gravity_tau_s, cfg.gravity_implied_speed_m_s))
         self._gating = Gating(cfg)
         self._gate = self._gating.thresholds
+        #: the compiled gravity average's parameters: its time constant, the turn term's speed, the
+        #: fusions' interval and gate threshold, whether the EKF's kernel fuses it (set per run),
+        #: its variance's constants (:func:`polnav.filter.gravity.variance_params`)
+        self._gpar = np.array((cfg.gravity_tau_s, cfg.gravity_implied_speed_m_s, cfg.gravity_fuse_every,
+                               self._gate[2], 0.0, *variance_params(cfg)))
         self._health: dict = {}
         self._init = Initializer(cfg)
         self._last_gyro = np.zeros(3)
@@ -300,19 +303,23 @@ class AttitudeFilter(GravityFusion):
                        every: int = 0) -> None:
         """Propagate through the samples ``ws`` at ``ts`` (increasing, after now) with the
         inertial average's samples ``acc`` after the samples ``at`` (the average started, no
-        airspeed), compiled; the average's fusions when due, and the UKF's samples whose
-        covariance it cannot factor, here between the compiled stretches, each stretch one
-        delay-buffer event ``("gyros", ts, ws, at, acc)``. With ``every > 0`` a history row
-        after the samples ``first, first + every, ...``."""
-        grav, h, k = self._grav, self._health, ts.size
+        airspeed), compiled, the EKF's compiled update fusing the average when due
+        (:meth:`_fused_in_run`); the UKF's fusions, those of an average with compensated samples
+        and the UKF's samples whose covariance it cannot factor here between the compiled
+        stretches, each stretch one delay-buffer event ``("gyros", ts, ws, at, acc)``. With
+        ``every > 0`` a history row after the samples ``first, first + every, ...``."""
+        grav, h, k, be = self._grav, self._health, ts.size, self._be
+        gpar = self._gpar
+        gpar[4] = 1.0 if be.kind == "ekf" and be.compiled_update else 0.0
         i = e = 0
         while i < k:
             g = grav.state.flat() if at.size > e else _NO_AVERAGE
-            gout = np.zeros(3, dtype=np.int64)
+            gout = np.zeros(4, dtype=np.int64)
             f = (first - i) % every if every > 0 else 0
             run_at, run_acc = (at, acc) if i == 0 and e == 0 else (at[e:] - i, acc[e:])
-            done, ne, rot, rows_x, rows_P = self._be.predict_block(self._t, ts[i:], ws[i:], grav.rot, f, every,
-                                                                   (g, run_at, run_acc, self._gpar, gout))
+            fus = np.empty((run_at.size, 12))
+            done, ne, rot, rows_x, rows_P = be.predict_block(self._t, ts[i:], ws[i:], grav.rot, f, every,
+                                                             (g, run_at, run_acc, gpar, gout, fus))
             if done:
                 j = i + done
                 if grav.state is not None:
@@ -326,6 +333,8 @@ class AttitudeFilter(GravityFusion):
                 if not self._replaying:
                     h["gravity_samples"] += int(gout[0])
                     h["gravity_skipped"] += int(gout[1])
+                if gout[3]:
+                    self._fused_in_run(fus[:gout[3]])
                 if gout[2]:
                     self._fuse_average(self._t)
                 self._push_event(self._t, ("gyros", ts[i:j], ws[i:j], run_at[:ne], run_acc[:ne]))
@@ -333,12 +342,27 @@ class AttitudeFilter(GravityFusion):
             if i < k and not gout[2]:  # the UKF's sample whose covariance it cannot factor
                 self._propagate(ws[i], float(ts[i]))
                 if every > 0 and (i - first) % every == 0:
-                    be = self._be
                     self.history.record_state(self._t, be.q, be.b, be.P, be.c)
                 while e < at.size and at[e] == i:
                     self._acc_step(acc[e])
                     e += 1
                 i += 1
+
+    def _fused_in_run(self, rows: np.ndarray) -> None:
+        """What :meth:`_fuse_average` records of a fusion, for those the compiled run made
+        (``propagation._fuse_gravity``'s rows): skips, the latest down, counters and
+        innovation rows (not while replaying)."""
+        h, replaying = self._health, self._replaying
+        for t, nis, ratio, accepted, y0, y1, s0, s1, m0, m1, m2, skipped in rows.tolist():
+            if skipped:
+                if not replaying:
+                    h["gravity_skipped"] += 1
+                continue
+            self._last_down = (t, np.array((m0, m1, m2)))
+            if not replaying:
+                self._gating.count(h, "gravity", ratio, accepted > 0)
+                if self.history_every > 0:
+                    self.history.record_innovation(t, "gravity", [y0, y1], [s0, s1], nis, ratio, accepted > 0)
 
     def _propagate(self, w: np.ndarray, t: float) -> None:
         dq = self._be.predict(w, t - self._t)

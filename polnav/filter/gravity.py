@@ -37,7 +37,8 @@ from polnav.filter.config import FilterConfig
 from polnav.filter.models import VectorModel, gravity_model, tangent_s
 from polnav.filter.quaternion import inverse_matrix_s, log_s, matvec_s, normalize_s
 
-__all__ = ["FAST_TAU_S", "GravityAverage", "GravityAverager", "average_step", "block_model", "block_sigma", "centripetal"]
+__all__ = ["FAST_TAU_S", "GravityAverage", "GravityAverager", "average_step", "average_variance", "block_model",
+           "block_sigma", "centripetal", "next_fusion", "variance_params"]
 
 #: the time constant (s) of the fast average whose spread about the slow one is the linear
 #: acceleration (faster sample-to-sample noise is treated as white)
@@ -151,10 +152,11 @@ class GravityAverager:
     the first sample) and :attr:`rot`, the body rotation since the last sample (quaternion
     tuple, body then -> body now), which the filter's propagation multiplies in."""
 
-    __slots__ = ("cfg", "rot", "state")
+    __slots__ = ("_vp", "cfg", "rot", "state")
 
     def __init__(self, cfg: FilterConfig) -> None:
         self.cfg = cfg
+        self._vp = variance_params(cfg)
         self.state: GravityAverage | None = None
         self.rot = _Q_ID
 
@@ -184,42 +186,60 @@ class GravityAverager:
         s = self.state
         if t < s.t_next - 1e-9:
             return False
-        fe = self.cfg.gravity_fuse_every
-        self.state = s._replace(t_next=max(s.t_next + fe, t + 0.5 * fe))
+        self.state = s._replace(t_next=next_fusion(s.t_next, t, self.cfg.gravity_fuse_every))
         return True
 
     def variance(self, P_bb: np.ndarray, comp_rate_var: float) -> tuple[float, float] | None:
-        """The direction variance (rad^2) of the average and its deviation from 1 g, or
-        ``None`` when the average is zero or beyond ``gravity_max_dev_g``. ``P_bb``: the gyro
-        bias covariance; ``comp_rate_var``: the rate variance across x of the compensation
-        (:func:`centripetal`, used when compensated samples are in the average)."""
-        cfg = self.cfg
-        _, (mx, my, mz), s2, _, _, wb, _, v2, ve, vc = self.state
-        n = math.sqrt(mx * mx + my * my + mz * mz)
-        g = cfg.gravity_m_s2
-        dev = abs(n - g) / g
-        if n == 0 or dev > cfg.gravity_max_dev_g:
-            return None
-        tau = cfg.gravity_tau_s
-        # the bias error across the average (a bias along it does not tilt it)
-        (ax, ay, az), (bx, by, bz) = tangent_s((mx / n, my / n, mz / n))
-        (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = P_bb.tolist()
-        pa = (p00 * ax + p01 * ay + p02 * az, p10 * ax + p11 * ay + p12 * az, p20 * ax + p21 * ay + p22 * az)
-        pb = (p00 * bx + p01 * by + p02 * bz, p10 * bx + p11 * by + p12 * bz, p20 * bx + p21 * by + p22 * bz)
-        saa = ax * pa[0] + ay * pa[1] + az * pa[2]
-        sab = 0.5 * ((ax * pb[0] + ay * pb[1] + az * pb[2]) + (bx * pa[0] + by * pa[1] + bz * pa[2]))
-        sbb = bx * pb[0] + by * pb[1] + bz * pb[2]
-        # the larger eigenvalue of T.T P_bb T, in closed form
-        sb2 = 0.5 * (saa + sbb) + math.sqrt((0.5 * (saa - sbb)) ** 2 + sab * sab)
-        wn = math.sqrt(wb[0] ** 2 + wb[1] ** 2 + wb[2] ** 2)
-        if ve == cfg.gravity_implied_speed_m_s:  # no compensated sample
-            turn = math.atan(cfg.gravity_sigma_rad * wn / cfg.gravity_rate_tol_rad_s)
-        else:
-            turn = math.atan(ve * wn / g)
-        turn /= math.sqrt(1.0 + (wn * tau) ** 2)
-        infl = cfg.gravity_inflation
-        var = (cfg.gravity_avg_sigma_rad**2 + (s2 * cfg.gravity_corr_share + v2) / (g * g) + dev * dev
-               + tau * tau * sb2 + turn * turn) * infl
-        if vc > 0:
-            var += (vc / g) ** 2 * comp_rate_var * infl
-        return var, dev
+        """The direction variance (rad^2) of the average and its deviation from 1 g
+        (:func:`average_variance`), or ``None`` when the average is zero or beyond
+        ``gravity_max_dev_g``. ``P_bb``: the gyro bias covariance; ``comp_rate_var``: the rate
+        variance across x of the compensation (:func:`centripetal`)."""
+        var, dev = average_variance(self.state, P_bb.tolist(), comp_rate_var, self._vp)
+        return None if var < 0 else (var, dev)
+
+
+def variance_params(cfg: FilterConfig) -> tuple[float, ...]:
+    """:func:`average_variance`'s constants from the configuration: ``(g, max_dev, tau,
+    implied speed, sigma, rate_tol, inflation, avg_sigma, corr_share)``."""
+    return (float(cfg.gravity_m_s2), float(cfg.gravity_max_dev_g), float(cfg.gravity_tau_s),
+            float(cfg.gravity_implied_speed_m_s), float(cfg.gravity_sigma_rad), float(cfg.gravity_rate_tol_rad_s),
+            float(cfg.gravity_inflation), float(cfg.gravity_avg_sigma_rad), float(cfg.gravity_corr_share))
+
+
+def next_fusion(t_next: float, t: float, every: float) -> float:
+    """The time of the average's next fusion after one due at ``t`` (scheduled for ``t_next``)."""
+    return max(t_next + every, t + 0.5 * every)
+
+
+def average_variance(s, P_bb, comp_rate_var: float, vp) -> tuple[float, float]:
+    """The direction variance (rad^2, module docstring) of the average ``s`` (a
+    :class:`GravityAverage`'s fields) and its deviation from 1 g; the variance ``-1`` when the
+    average is zero or beyond ``max_dev``. ``P_bb``: the gyro bias covariance (3x3, indexed
+    ``[i][j]``), ``vp``: :func:`variance_params`. Plain float arithmetic, also compiled into
+    :mod:`polnav.filter.propagation`."""
+    g, max_dev, tau, implied_speed, sigma, rate_tol, infl, avg_sigma, corr_share = vp
+    _, (mx, my, mz), s2, _, _, wb, _, v2, ve, vc = s
+    n = math.sqrt(mx * mx + my * my + mz * mz)
+    dev = abs(n - g) / g
+    if n == 0 or dev > max_dev:
+        return -1.0, dev
+    # the bias error across the average (a bias along it does not tilt it)
+    (ax, ay, az), (bx, by, bz) = tangent_s((mx / n, my / n, mz / n))
+    r0, r1, r2 = P_bb[0], P_bb[1], P_bb[2]
+    pa = (r0[0] * ax + r0[1] * ay + r0[2] * az, r1[0] * ax + r1[1] * ay + r1[2] * az, r2[0] * ax + r2[1] * ay + r2[2] * az)
+    pb = (r0[0] * bx + r0[1] * by + r0[2] * bz, r1[0] * bx + r1[1] * by + r1[2] * bz, r2[0] * bx + r2[1] * by + r2[2] * bz)
+    saa = ax * pa[0] + ay * pa[1] + az * pa[2]
+    sab = 0.5 * ((ax * pb[0] + ay * pb[1] + az * pb[2]) + (bx * pa[0] + by * pa[1] + bz * pa[2]))
+    sbb = bx * pb[0] + by * pb[1] + bz * pb[2]
+    # the larger eigenvalue of T.T P_bb T, in closed form
+    sb2 = 0.5 * (saa + sbb) + math.sqrt((0.5 * (saa - sbb)) ** 2 + sab * sab)
+    wn = math.sqrt(wb[0] ** 2 + wb[1] ** 2 + wb[2] ** 2)
+    if ve == implied_speed:  # no compensated sample
+        turn = math.atan(sigma * wn / rate_tol)
+    else:
+        turn = math.atan(ve * wn / g)
+    turn /= math.sqrt(1.0 + (wn * tau) ** 2)
+    var = (avg_sigma**2 + (s2 * corr_share + v2) / (g * g) + dev * dev + tau * tau * sb2 + turn * turn) * infl
+    if vc > 0:
+        var += (vc / g) ** 2 * comp_rate_var * infl
+    return var, dev

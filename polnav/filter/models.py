@@ -88,13 +88,33 @@ def euler_rows_s(q):
     return e, ((1.0, sr * tp, cr * tp), (0.0, cr, -sr), (0.0, sr / cp, cr / cp))
 
 
+def unit3_s(v) -> tuple[float, float, float]:
+    """``v / |v|`` for a non-zero 3-sequence of floats, as a tuple."""
+    x, y, z = v
+    n = math.sqrt(x * x + y * y + z * z)
+    return (x / n, y / n, z / n)
+
+
+def tangent_cov_s(t1, t2, C) -> tuple[float, float, float]:
+    """``T.T C T`` (2x2, symmetrized) for the tangent basis ``T = [t1, t2]`` and a 3x3 ``C``
+    (indexed ``[i][j]``) on floats, as ``(r00, r01, r11)`` (the sums in numpy's order:
+    ``(T.T C) T``)."""
+    c0, c1, c2 = C[0], C[1], C[2]
+    ax, ay, az = t1
+    bx, by, bz = t2
+    u0, u1, u2 = ax * c0[0] + ay * c1[0] + az * c2[0], ax * c0[1] + ay * c1[1] + az * c2[1], ax * c0[2] + ay * c1[2] + az * c2[2]
+    v0, v1, v2 = bx * c0[0] + by * c1[0] + bz * c2[0], bx * c0[1] + by * c1[1] + bz * c2[1], bx * c0[2] + by * c1[2] + bz * c2[2]
+    r00 = u0 * ax + u1 * ay + u2 * az
+    r11 = v0 * bx + v1 * by + v2 * bz
+    r01 = 0.5 * ((u0 * bx + u1 * by + u2 * bz) + (v0 * ax + v1 * ay + v2 * az))
+    return r00, r01, r11
+
+
 def _unit3_s(v, model: str, what: str, checked: bool = False) -> tuple[float, float, float]:
     """``v / |v|`` as a tuple of floats; errors name ``f"{model}: {what}"``. ``checked``: ``v``
     is already a finite non-zero 3-vector (a float64 array or a tuple of floats)."""
     if checked:
-        x, y, z = v.tolist() if type(v) is np.ndarray else v
-        n = math.sqrt(x * x + y * y + z * z)
-        return (x / n, y / n, z / n)
+        return unit3_s(v.tolist() if type(v) is np.ndarray else v)
     x, y, z = vec3(v, f"{model}: {what}", finite=False).tolist()
     n = math.sqrt(x * x + y * y + z * z)
     if not math.isfinite(n):
@@ -176,15 +196,7 @@ class VectorModel:
         self.params = np.array((*m, *r, *t1, *t2))
         self._H = None  # T.T as an array, built when asked for
         self.z = _Z2
-        # Rt = T.T C T on floats (the sums in numpy's order: (T.T C) T)
-        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = C
-        ax, ay, az = t1
-        bx, by, bz = t2
-        u0, u1, u2 = ax * c00 + ay * c10 + az * c20, ax * c01 + ay * c11 + az * c21, ax * c02 + ay * c12 + az * c22
-        v0, v1, v2 = bx * c00 + by * c10 + bz * c20, bx * c01 + by * c11 + bz * c21, bx * c02 + by * c12 + bz * c22
-        r00 = u0 * ax + u1 * ay + u2 * az
-        r11 = v0 * bx + v1 * by + v2 * bz
-        r01 = 0.5 * ((u0 * bx + u1 * by + u2 * bz) + (v0 * ax + v1 * ay + v2 * az))
+        r00, r01, r11 = tangent_cov_s(t1, t2, C)
         tr = r00 + r11
         if not (r00 > 0 and r11 > 0 and r00 * r11 - r01 * r01 > 1e-10 * tr * tr):
             raise PolnavError(f"{name}: covariance is singular (or not positive) in the tangent plane of the measured vector")

@@ -33,9 +33,9 @@ import numpy as np
 from numba import njit
 
 from polnav.filter.gating import gate
-from polnav.filter.gravity import average_step
+from polnav.filter.gravity import average_step, average_variance, next_fusion
 from polnav.filter.imu_noise import q_diagonals
-from polnav.filter.models import euler_rows_s, geodesic_s
+from polnav.filter.models import euler_rows_s, geodesic_s, tangent_cov_s, tangent_s, unit3_s
 from polnav.filter.quaternion import (
     conjugate_s,
     euler_zyx_s,
@@ -51,7 +51,7 @@ from polnav.filter.quaternion import (
 __all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ekf_update", "ukf_run"]
 
 #: sha256 of the source of the functions below compiled from other modules, in their order
-DEPENDENCIES = "5bbd1c4dd51b206ce8c6c1dd287ddd2ff9c3d3fdc8d5fc1fd500de579a3c2c25"
+DEPENDENCIES = "8d1abed976a8ee5f787da48412ac23825d92efd81fb690565d0a7c6e1b6da7fc"
 
 _exp = njit(exp_s)
 _log = njit(log_s)
@@ -75,9 +75,15 @@ _average_step = njit(_with(average_step, normalize_s=_normalize, inverse_matrix_
                            log_s=_log))
 _geodesic = njit(_with(geodesic_s, rotate_inverse_s=_rotate_inverse))
 _euler_rows = njit(_with(euler_rows_s, euler_zyx_s=_euler))
+_tangent = njit(tangent_s)
+_tangent_cov = njit(tangent_cov_s)
+_unit3 = njit(unit3_s)
+_next_fusion = njit(next_fusion)
+_average_variance = njit(_with(average_variance, tangent_s=_tangent))
 #: what the kernels compile from other modules (:data:`DEPENDENCIES`)
 COMPILED_FROM = (exp_s, log_s, mul_s, normalize_s, conjugate_s, inverse_matrix_s, matvec_s, q_diagonals, euler_zyx_s,
-                 average_step, rotate_inverse_s, gate, geodesic_s, euler_rows_s)
+                 average_step, rotate_inverse_s, gate, geodesic_s, euler_rows_s, tangent_s, tangent_cov_s, unit3_s,
+                 next_fusion, average_variance)
 
 
 @njit(cache=True)
@@ -125,8 +131,8 @@ def _gravity_samples(g, rot, t, s, acc_at, acc, e, gpar, gout):
     """The inertial gravity average's samples ``acc[e:]`` that come after the sample ``s`` (at
     ``t``; ``acc_at`` their sample indices) into the average ``g`` (a ``GravityAverage``'s
     fields, flat), ``rot`` the body rotation since its last sample; ``gpar = [tau, v_turn]``.
-    A zero sample is skipped. Counts in ``gout``: ``[samples added, skipped, due]``. Returns
-    ``(rot, e, due)``, stopping after a sample that makes the average due for a fusion."""
+    A zero sample is skipped; ``gout[:2]`` counts ``[samples added, skipped]``. Returns ``(rot,
+    e, due)``, stopping after a sample that makes the average due for a fusion."""
     while e < acc_at.shape[0] and acc_at[e] == s:
         ax, ay, az = acc[e, 0], acc[e, 1], acc[e, 2]
         e += 1
@@ -142,7 +148,6 @@ def _gravity_samples(g, rot, t, s, acc_at, acc, e, gpar, gout):
         rot = (1.0, 0.0, 0.0, 0.0)
         gout[0] += 1
         if t >= t_next - 1e-9:
-            gout[2] = 1
             return rot, e, True
     return rot, e, False
 
@@ -184,9 +189,11 @@ def _transition(P, M, A, B):
 
 
 @njit(cache=True)
-def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, acc, gpar, gout):
+def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, acc, gpar, gout, fus):
     """The EKF's propagation (module docstring): ``P <- Phi P Phi.T + Q`` with ``Phi = [[M],
-    [0, I]]``, ``M`` its attitude rows, as ``P[:3, :3] = M P M.T``, ``P[:3, 3:] = (M P)[:, 3:]``."""
+    [0, I]]``, ``M`` its attitude rows, as ``P[:3, :3] = M P M.T``, ``P[:3, 3:] = (M P)[:, 3:]``;
+    with ``gpar[4] > 0`` the average's fusions when due (:func:`_fuse_gravity`, into the rows
+    ``fus``, counted in ``gout[3]``) but for an average with compensated samples, where it stops."""
     n = P.shape[0]
     k = ts.shape[0]
     g2, b2, scale, qcc_rate = noise[0], noise[1], noise[2], noise[3]
@@ -195,6 +202,7 @@ def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, ac
     bx, by, bz = b
     c = (x[7], x[8], x[9], x[10], x[11], x[12], x[13], x[14], x[15])
     rot = (x[16], x[17], x[18], x[19])
+    xs = np.empty(16)
     M = np.zeros((3, n))
     A = np.empty((3, n))
     B = np.empty((3, 3))
@@ -237,10 +245,25 @@ def ekf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, ac
             r += 1
         if e < acc_at.shape[0] and acc_at[e] == s:
             rot, e, due = _gravity_samples(g, rot, ts[s], s, acc_at, acc, e, gpar, gout)
-            if due:
+            if due and gpar[4] > 0.0 and not g[15] > 0.0:
+                xs[0], xs[1], xs[2], xs[3] = q
+                xs[4], xs[5], xs[6] = b
+                for i in range(9):
+                    xs[7 + i] = c[i]
+                _fuse_gravity(xs, P, g, ts[s], gpar, fus[gout[3]])
+                gout[3] += 1
+                q = (xs[0], xs[1], xs[2], xs[3])
+                b = (xs[4], xs[5], xs[6])
+                bx, by, bz = b
+                c = (xs[7], xs[8], xs[9], xs[10], xs[11], xs[12], xs[13], xs[14], xs[15])
+            elif due:
+                gout[2] = 1
                 done = s + 1
                 break
     x[0], x[1], x[2], x[3] = q
+    x[4], x[5], x[6] = b
+    for i in range(9):
+        x[7 + i] = c[i]
     x[16], x[17], x[18], x[19] = rot
     x[20], x[21], x[22] = wx, wy, wz
     return done, r, e
@@ -270,11 +293,11 @@ def _cholesky(a, P, L):
 
 
 @njit(cache=True)
-def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, acc, gpar, gout, Wm, Wc, lam_n):
+def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, acc, gpar, gout, fus, Wm, Wc, lam_n):
     """The UKF's propagation (module docstring): Merwe's points ``0, +-col_j(L)`` of ``L L.T =
     lam_n P`` (``lam_n = alpha^2 (n + kappa)``), the process model of each point, the unscented
     transform with weights ``Wm``, ``Wc`` and the rotation part of the residuals wrapped, then the
-    mean injected into the nominal state."""
+    mean injected into the nominal state; it stops when the average is due (``fus`` unused)."""
     n = P.shape[0]
     npts = 2 * n + 1
     k = ts.shape[0]
@@ -365,6 +388,7 @@ def ukf_run(x, P, t0, ts, ws, noise, first, every, rows_x, rows_P, g, acc_at, ac
         if e < acc_at.shape[0] and acc_at[e] == s:
             rot, e, due = _gravity_samples(g, rot, ts[s], s, acc_at, acc, e, gpar, gout)
             if due:
+                gout[2] = 1
                 done = s + 1
                 break
     x[0], x[1], x[2], x[3] = q
@@ -473,3 +497,34 @@ def ekf_update(x, P, w, s2, threshold, code, params, which, R, out):
     for i in range(3, n):
         x[1 + i] += dx[i]
     return Pn
+
+
+@njit(cache=True)
+def _fuse_gravity(x, P, g, t, gpar, row):
+    """The inertial average's fusion at ``t`` as :meth:`~polnav.filter.gravity_fusion.GravityFusion._fuse_average`
+    makes it without compensated samples: the next one scheduled, the variance
+    (:func:`~polnav.filter.gravity.average_variance`), the direction model of ``-abar``
+    (:func:`~polnav.filter.models.gravity_model`'s) and :func:`ekf_update` (no timestamp term,
+    the threshold ``gpar[3]``). ``x = [q, b, c]`` and ``P`` updated in place; ``row = [t, nis,
+    ratio, accepted, y (2), S's diagonal (2), the model's m (3), skipped]``."""
+    g[6] = _next_fusion(g[6], t, gpar[2])
+    state = (g[0], (g[1], g[2], g[3]), g[4], g[5], g[6], (g[7], g[8], g[9]), (g[10], g[11], g[12]), g[13], g[14], g[15])
+    vp = (gpar[5], gpar[6], gpar[7], gpar[8], gpar[9], gpar[10], gpar[11], gpar[12], gpar[13])
+    var, _ = _average_variance(state, P[3:6, 3:6], 0.0, vp)
+    row[0] = t
+    if var < 0.0:
+        row[11] = 1.0
+        return
+    row[11] = 0.0
+    s2 = math.sqrt(var) ** 2
+    m = _unit3((-g[1], -g[2], -g[3]))
+    t1, t2 = _tangent(m)
+    r00, r01, r11 = _tangent_cov(t1, t2, ((s2, 0.0, 0.0), (0.0, s2, 0.0), (0.0, 0.0, s2)))
+    R = np.empty((2, 2))
+    R[0, 0], R[0, 1], R[1, 0], R[1, 1] = r11, -r01, -r01, r00
+    params = np.array((m[0], m[1], m[2], 0.0, 0.0, 1.0, t1[0], t1[1], t1[2], t2[0], t2[1], t2[2]))
+    out = row[1:8]
+    Pn = ekf_update(x, P, np.zeros(3), 0.0, gpar[3], 0, params, np.zeros(0, dtype=np.int64), R, out)
+    if out[2] > 0.0:
+        P[:, :] = Pn
+    row[8], row[9], row[10] = m
