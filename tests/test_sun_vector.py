@@ -85,6 +85,14 @@ def test_error_is_consistent_with_the_reported_covariance():
     assert np.median(errs) < 0.02
 
 
+def test_the_robust_start_stops_when_it_has_converged():
+    """The reweighting stops once the fix turns by less than INIT_TOL_RAD (a few rounds on a
+    clear sky), not after max_iterations."""
+    for i in range(5):
+        fix = estimate_sun_vector(rendered(i)[1])
+        assert fix.valid and fix.quality.iterations < 15
+
+
 def test_cie_clear_sky_accuracy():
     """With the CIE clear-sky luminance the DoFP superpixel's four analyzers see four rays across
     the brightness gradient: a spatially coherent AoP error the sensor-noise covariance does not

@@ -302,7 +302,7 @@ def estimate_sun_vector(
         w = _tukey(z / _robust_scale(z)) * isig2i / np.maximum(b * b, _B2_FLOOR)
         s_new, _ = _smallest_eigvec(Ei, w)
         iterations += 1
-        change = np.linalg.norm(s_new - np.copysign(s, s @ s_new))
+        change = np.linalg.norm(s_new - np.copysign(1.0, s @ s_new) * s)
         s = s_new
         if change < INIT_TOL_RAD:
             break
