@@ -23,6 +23,7 @@ __all__ = [
     "DARK_SIGMAS",
     "DEMOSAIC_METHODS",
     "StokesImage",
+    "e_vectors",
     "interpolation_variance_pattern",
     "stokes_image",
 ]
@@ -73,7 +74,7 @@ class StokesImage:
         (NaN where ``S0 <= 0`` or a component is NaN) without computing the AoP."""
         s0, s1, s2 = self.stokes[..., 0], self.stokes[..., 1], self.stokes[..., 2]
         with np.errstate(invalid="ignore", divide="ignore"):
-            dop = np.hypot(s1, s2) / s0
+            dop = np.sqrt(s1 * s1 + s2 * s2) / s0  # np.hypot to rounding (DN do not overflow), 10 x faster
         return np.where((s0 > 0) & ~np.isnan(s1) & ~np.isnan(s2), dop, np.nan)
 
     def aop_sigma(self) -> NDArray[np.float64]:
@@ -131,14 +132,37 @@ class StokesImage:
 
     def e_vectors(self) -> NDArray[np.float64]:
         """The measured E-vector as a unit 3-vector in the camera frame (sign-free):
-        ``cos(AoP) a_x + sin(AoP) (d x a_x)``."""
-        a = self.aop
-        c, s = np.cos(a), np.sin(a)
-        x0, x1, x2 = np.moveaxis(self.axes, -1, 0)
-        d0, d1, d2 = np.moveaxis(self.rays, -1, 0)
-        E = np.stack([c * x0 + s * (d1 * x2 - d2 * x1), c * x1 + s * (d2 * x0 - d0 * x2),
-                      c * x2 + s * (d0 * x1 - d1 * x0)])  # by component: faster than np.cross
-        return np.moveaxis(E, 0, -1)  # a view of the stack (of a 1-D image, E.T is contiguous)
+        ``cos(AoP) a_x + sin(AoP) (d x a_x)`` (:func:`e_vectors`)."""
+        return e_vectors(self.stokes, self.rays, self.axes)
+
+
+def e_vectors(stokes: NDArray, rays: NDArray, axes: NDArray) -> NDArray[np.float64]:
+    """E-vectors ``(..., 3)`` (camera frame, unit, sign-free) of Stokes ``(..., 3)`` (image frame)
+    seen along ``rays`` with polarization axes ``axes``: ``cos(a) a_x + sin(a) (d x a_x)``, ``a``
+    the AoP in ``[0, pi)`` (:attr:`StokesImage.aop`), NaN where ``S0 <= 0``, ``a_x`` where
+    ``S1 = S2 = 0``. The half angle without trigonometry (10 x faster): with ``P = |(S1, S2)|``
+    and ``q = P + |S1|``, ``(cos a, sin a) = (sgn(S2) q, |S2|) / N`` for ``S1 >= 0`` and
+    ``(S2, q) / N`` for ``S1 < 0``, ``N = sqrt(2 P q)`` (no cancellation in either branch). The
+    result is a view of a ``(3, ...)`` stack (of a 1-D image, its transpose is contiguous)."""
+    s0, s1, s2 = (stokes[..., i] for i in range(3))
+    p = np.sqrt(s1 * s1 + s2 * s2)
+    q = p + np.abs(s1)
+    pos = s1 >= 0
+    c = np.where(pos, np.copysign(q, s2), s2)
+    s = np.where(pos, np.abs(s2), q)
+    norm2 = 2.0 * p * q
+    unpolarized = q == 0
+    if unpolarized.any():  # AoP 0
+        c[unpolarized], norm2[unpolarized] = 1.0, 1.0
+    with np.errstate(divide="ignore"):
+        r = np.where(s0 > 0, 1.0 / np.sqrt(norm2), np.nan)
+    c *= r
+    s *= r
+    x0, x1, x2 = (axes[..., i] for i in range(3))
+    d0, d1, d2 = (rays[..., i] for i in range(3))
+    E = np.stack([c * x0 + s * (d1 * x2 - d2 * x1), c * x1 + s * (d2 * x0 - d0 * x2),
+                  c * x2 + s * (d0 * x1 - d1 * x0)])  # by component: faster than np.cross
+    return np.moveaxis(E, 0, -1)
 
 
 def _check_frames(camera: Camera, frames: list[NDArray]) -> list[NDArray]:

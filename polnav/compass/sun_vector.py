@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from polnav.camera.inverse import StokesImage
+from polnav.camera.inverse import StokesImage, e_vectors
 from polnav.errors import PolnavError
 from polnav.geometry import tangent_basis
 
@@ -133,7 +133,8 @@ def _residuals(E: NDArray, F: NDArray, s: NDArray) -> tuple[NDArray, NDArray, ND
     """AoP residuals ``delta = atan(a / b)`` (radians, in [-pi/2, pi/2]), ``a = E.s`` and ``b = F.s``
     (``E``, ``F`` (3, n))."""
     a, b = s @ E, s @ F
-    return np.arctan2(a * np.copysign(1.0, b), np.abs(b)), a, b
+    with np.errstate(divide="ignore", invalid="ignore"):  # atan2(a sgn b, |b|) is atan(a / b), 2.5 x faster
+        return np.nan_to_num(np.arctan(a / b), copy=False), a, b  # a = b = 0: atan2's 0
 
 
 def _jacobian(D: NDArray, s: NDArray, a: NDArray, b: NDArray) -> tuple[NDArray, NDArray]:
@@ -282,8 +283,9 @@ def estimate_sun_vector(
     if idx.size > max_pixels:  # deterministic thinning on a regular stride
         idx = idx[:: int(np.ceil(idx.size / max_pixels))]
     # per-sample 3-vectors as contiguous (3, n) rows
-    d = np.take(rays.T, idx, axis=1)
-    E = np.ascontiguousarray(sub.take(idx).e_vectors().T)
+    rays_used = np.take(rays, idx, axis=0)
+    d = np.ascontiguousarray(rays_used.T)
+    E = e_vectors(np.take(stokes, idx, axis=0), rays_used, np.take(sub.axes, idx, axis=0)).T
     F = _cross(d, E)  # the direction an AoP error turns E
     sig = np.take(sig_all, idx)
     isig2 = 1.0 / sig**2
@@ -293,7 +295,8 @@ def estimate_sun_vector(
     #    on a regular subset of at most INIT_PIXELS samples: it only has to start step 3 inside
     #    the basin of the full-data optimum, which step 3 then reaches on all samples.
     init = slice(None, None, max(1, int(np.ceil(n / INIT_PIXELS))))
-    Ei, Fi, sigi, isig2i = E[:, init], F[:, init], sig[init], isig2[init]
+    Ei, Fi = np.ascontiguousarray(E[:, init]), np.ascontiguousarray(F[:, init])
+    sigi, isig2i = sig[init], isig2[init]
     s, _ = _smallest_eigvec(Ei, isig2i)
     iterations = 0
     for _ in range(max_iterations):
