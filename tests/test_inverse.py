@@ -1,14 +1,106 @@
-"""The fast paths of the inverse model against the reference ones: the algebraic E-vectors against
-the trigonometric ones."""
+"""The fast paths of the inverse model against the reference ones: the Stokes lattice against the
+full interpolated image at its pixels, the algebraic E-vectors against the trigonometric ones."""
+
+from dataclasses import replace
+from functools import cache
 
 import numpy as np
+import pytest
 
 from polnav.camera.camera import Camera
-from polnav.camera.inverse import e_vectors, stokes_image
-from polnav.camera.presets import default_fisheye_spec
+from polnav.camera.inverse import e_vectors, stokes_image, stokes_lattice
+from polnav.camera.polarizer import PolarizerSpec
+from polnav.camera.presets import default_catadioptric_spec, default_fisheye_spec, default_pinhole_spec
 from polnav.camera.render import NoiseSpec, Scene, render_frames
+from polnav.errors import PolnavError
 from polnav.geometry import direction_ned, euler_zyx_to_matrix
 from polnav.sky.rayleigh import RayleighSky
+
+SCENE = Scene(RayleighSky(), direction_ned(np.deg2rad(40.0), 1.0), euler_zyx_to_matrix(0.1, -0.2, 0.3))
+
+CAMERAS = {
+    "fisheye 8 bit": lambda: default_fisheye_spec(612, 512),
+    "fisheye 12 bit, black level": lambda: replace(default_fisheye_spec(612, 512, bit_depth=12), black_level=60),
+    "pinhole 16 bit, another mosaic": lambda: replace(default_pinhole_spec(306, 256, bit_depth=16),
+                                                      polarizer=PolarizerSpec(pattern_deg=((0, 60), (120, 30)))),
+    "fisheye stack": lambda: replace(default_fisheye_spec(306, 256),
+                                     polarizer=PolarizerSpec(layout="stack", angles_deg=(0.0, 60.0, 120.0))),
+    "catadioptric stack": lambda: default_catadioptric_spec(160, 160, bit_depth=12),
+    "catadioptric dofp": lambda: replace(default_catadioptric_spec(160, 160, bit_depth=12), polarizer=PolarizerSpec()),
+}
+
+
+@cache
+def shot(name: str, exposure: float | None = None):
+    cam = Camera(CAMERAS[name]())
+    return cam, render_frames(cam, SCENE, NoiseSpec("sensor"), rng=1, exposure_e_per_unit=exposure).frames
+
+
+@cache
+def reference(name: str, calibrate: bool, exposure: float | None = None):
+    cam, frames = shot(name, exposure)
+    return stokes_image(cam, frames, "interpolate", calibrate=calibrate)
+
+
+def assert_lattice_is_the_image_at_its_pixels(lat, ref, step):
+    """Every per-sample field equal at the pixels ``step (i, j)``: exactly for the camera maps and
+    the mask, to 1e-12 relative (1e-9 DN) for the arithmetic (the neighbour means and ``M I``
+    summed in another order)."""
+    at = (slice(None, None, step), slice(None, None, step))
+    for name in ("rays", "axes", "u", "v", "valid"):
+        np.testing.assert_array_equal(getattr(lat, name), getattr(ref, name)[at], err_msg=name)
+    for name in ("stokes", "sigma_dn"):
+        np.testing.assert_allclose(getattr(lat, name), getattr(ref, name)[at], rtol=1e-12, atol=1e-9, err_msg=name)
+    np.testing.assert_array_equal(lat.var_pattern, ref.var_pattern)
+    np.testing.assert_array_equal(lat.angles_rad, ref.angles_rad)
+    assert lat.extinction_ratio == ref.extinction_ratio
+    if ref.transfer_inv is None:
+        assert lat.transfer_inv is None
+    else:
+        np.testing.assert_array_equal(lat.transfer_inv, ref.transfer_inv[at])
+
+
+@pytest.mark.parametrize("name", sorted(CAMERAS))
+@pytest.mark.parametrize("step", [1, 2, 3, 5, 6])
+def test_the_lattice_is_the_interpolated_image_at_its_pixels(name, step):
+    cam, frames = shot(name)
+    calibrate = "catadioptric" not in name or step != 5  # the raw reflected Stokes once
+    lat = stokes_lattice(cam, frames, step, calibrate=calibrate)
+    assert lat.stokes.shape == (-(-cam.height // step), -(-cam.width // step), 3)
+    assert_lattice_is_the_image_at_its_pixels(lat, reference(name, calibrate), step)
+
+
+@pytest.mark.parametrize("step", [1, 3, 4])
+def test_saturation_and_dark_samples_are_masked_as_in_the_image(step):
+    """Over-exposed: the sky's bright part saturates, and the samples next to a saturated pixel
+    are invalid; the ground under a short exposure is dark."""
+    name = "fisheye 12 bit, black level"
+    n_valid = reference(name, True).valid.sum()
+    for exposure in (30.0, 1e4):
+        cam, frames = shot(name, exposure)
+        ref = reference(name, True, exposure)
+        assert 0 < ref.valid.sum() < 0.7 * n_valid  # dark, or saturated and next to it
+        assert (frames[0] >= cam.sensor.max_dn).any() == (exposure > 30)
+        assert_lattice_is_the_image_at_its_pixels(stokes_lattice(cam, frames, step), ref, step)
+
+
+def test_the_lattice_maps_are_cached_and_read_only():
+    cam, frames = shot("fisheye 8 bit")
+    a, b = stokes_lattice(cam, frames, 3), stokes_lattice(cam, frames, 3)
+    assert a.rays is b.rays and a.axes is b.axes and a.u is b.u
+    for x in (a.rays, a.axes, a.u, a.v):
+        assert not x.flags.writeable
+
+
+def test_lattice_input_errors():
+    cam, frames = shot("fisheye 8 bit")
+    for step in (0, -3, 1.5, True, "3"):
+        with pytest.raises(PolnavError, match="step"):
+            stokes_lattice(cam, frames, step)
+    with pytest.raises(PolnavError):
+        stokes_lattice(cam, [frames[0][:, :-2]], 3)
+    with pytest.raises(PolnavError):
+        stokes_lattice(cam, [frames[0].astype(np.uint16)], 3)
 
 
 def trig_e_vectors(stokes, rays, axes):
@@ -40,7 +132,5 @@ def test_algebraic_e_vectors_are_the_trigonometric_ones_up_to_sign():
     np.testing.assert_allclose(got[ok], sign * want[ok], rtol=0, atol=1e-14)
     np.testing.assert_allclose(np.linalg.norm(got[ok], axis=1), 1.0, rtol=0, atol=1e-14)
     np.testing.assert_array_equal(got[8], ax[8])
-    cam = Camera(default_fisheye_spec(306, 256))
-    scene = Scene(RayleighSky(), direction_ned(np.deg2rad(40.0), 1.0), euler_zyx_to_matrix(0.1, -0.2, 0.3))
-    img = stokes_image(cam, render_frames(cam, scene, NoiseSpec("sensor"), rng=1).frames, "interpolate")
+    img = reference("fisheye 8 bit", True)
     np.testing.assert_array_equal(img.e_vectors(), e_vectors(img.stokes, img.rays, img.axes))

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from polnav.camera.camera import Camera
-from polnav.camera.inverse import stokes_image
+from polnav.camera.inverse import stokes_image, stokes_lattice
 from polnav.camera.presets import default_fisheye_spec
 from polnav.camera.render import NoiseSpec, Scene, render_frames
 from polnav.compass import SunFix, estimate_sun_vector
+from polnav.compass.sun_vector import sample_step
 from polnav.errors import PolnavError
 from polnav.geometry import direction_ned, euler_zyx_to_matrix, rotate_about_axis
 from polnav.sky.clouds import CloudySky
@@ -83,6 +84,29 @@ def test_error_is_consistent_with_the_reported_covariance():
     assert max(m2s) < CHI2_2_9999
     # measured: mean m2 2.04, max m2 9.5; error median 0.0053 deg, max 0.014 deg (sigma 0.005 deg)
     assert np.median(errs) < 0.02
+
+
+@pytest.mark.parametrize("max_pixels", [50_000, 5_000])
+def test_a_lattice_of_the_candidates_gives_the_fix_of_the_full_image(max_pixels):
+    """The estimator reads every ``sample_step``-th row and column of an interpolated image
+    (3, or 6 for the small budget); the lattice of those pixels alone gives the same fix: the
+    same samples in the same order, so the same sun to the Gauss-Newton tolerance (1e-6 rad
+    steps; measured 3e-8 rad) and the same covariance to rounding. The counts of the full image
+    stand for its candidates times the area each one covers; the lattice's are its own."""
+    for i in range(4):
+        sun, R_nb = random_case(i)
+        frames = render_frames(CAM, Scene(RayleighSky(), sun, R_nb), NoiseSpec("sensor"), rng=i).frames
+        step = sample_step(CAM.height, CAM.width, 3, max_pixels)
+        assert step == (3 if max_pixels == 50_000 else 6)
+        full = estimate_sun_vector(stokes_image(CAM, frames, "interpolate"), max_pixels=max_pixels)
+        fast = estimate_sun_vector(stokes_lattice(CAM, frames, step), max_pixels=max_pixels)
+        assert full.valid and fast.valid
+        assert np.linalg.norm(fast.sun_camera - full.sun_camera) < 1e-6
+        np.testing.assert_allclose(fast.cov_camera, full.cov_camera, rtol=1e-6, atol=1e-6 * np.abs(full.cov_camera).max())
+        q, r = fast.quality, full.quality
+        assert (q.n_used, q.n_inliers) == (r.n_used, r.n_inliers)
+        area = (step // 3) ** 2
+        assert (q.n_valid * area, q.n_usable * area) == (r.n_valid, r.n_usable)
 
 
 def test_the_robust_start_stops_when_it_has_converged():

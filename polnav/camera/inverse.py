@@ -2,19 +2,24 @@
 
 DoFP frames are demosaiced either by 2x2 superpixels (one Stokes vector per cell, at the cell
 centre) or by bilinear interpolation of each channel (one per pixel); stacks give one per
-pixel. The ray map, the polarization axes and the validity mask always match the samples.
+pixel. :func:`stokes_lattice` gives the interpolated image at every ``step``-th row and column
+only, from those pixels' 3x3 neighbourhoods (what an estimator that keeps a sample budget
+reads, without a pass over the whole frame). The ray map, the polarization axes and the
+validity mask always match the samples.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from weakref import WeakKeyDictionary
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from polnav.camera.camera import Camera
+from polnav.camera._arrays import readonly
+from polnav.camera.camera import Camera, apply_per_sample
 from polnav.camera.polarizer import DofpLayout, analyzer_matrix
 from polnav.camera.stokes import stokes_from_intensities
 from polnav.errors import PolnavError
@@ -26,6 +31,7 @@ __all__ = [
     "e_vectors",
     "interpolation_variance_pattern",
     "stokes_image",
+    "stokes_lattice",
 ]
 
 DEMOSAIC_METHODS = ("superpixel", "interpolate")
@@ -233,6 +239,129 @@ def stokes_image(camera: Camera, frames: list[NDArray], method: str = "superpixe
     valid = inside & ~sat & ~dark
     return StokesImage(stokes, rays, axes, u, v, sigma, valid, layout.angles_rad, sensor.extinction_ratio,
                        var_pattern, transfer_inv)
+
+
+@dataclass(frozen=True)
+class _LatticeMaps:
+    """A camera's fixed maps at the pixels ``(u, v) = step (j, i)`` (read-only): pixel
+    coordinates, rays and axes, ``inside`` (DoFP: the pixel's whole 3x3 neighbourhood in the
+    FOV, as the interpolated image's eroded mask; stacks: the pixel), and the lens' Stokes-transfer
+    inverse there with its well-conditioned mask (None for a lens without one)."""
+
+    u: NDArray[np.float64]
+    v: NDArray[np.float64]
+    rays: NDArray[np.float64]
+    axes: NDArray[np.float64]
+    inside: NDArray[np.bool_]
+    transfer: tuple[NDArray[np.float64], NDArray[np.bool_]] | None
+
+
+#: Per camera, per step: its :class:`_LatticeMaps` (computed once; the camera's own caches hold
+#: full-frame maps, which a lattice does not need).
+_LATTICES: WeakKeyDictionary[Camera, dict[int, _LatticeMaps]] = WeakKeyDictionary()
+
+
+def _lattice_maps(camera: Camera, step: int) -> _LatticeMaps:
+    maps = _LATTICES.setdefault(camera, {})
+    if step not in maps:
+        lens = camera.lens
+        u, v = lens.grid_pixels(step)
+        rays = lens.rays_at(u, v)
+        inside = np.isfinite(rays[..., 0])
+        if camera.is_dofp:  # the neighbours clamped into the frame, as BORDER_REPLICATE erodes
+            for dv in (-1, 0, 1):
+                for du in (-1, 0, 1):
+                    if du or dv:
+                        nb = lens.rays_at(np.clip(u + du, 0, camera.width - 1), np.clip(v + dv, 0, camera.height - 1))
+                        inside &= np.isfinite(nb[..., 0])
+        transfer = camera.sample_transfer_inverse(False)
+        if transfer is not None:  # a planar (3, 3, h', w') copy of the lattice's matrices
+            T = np.moveaxis(np.ascontiguousarray(np.moveaxis(transfer[0][::step, ::step], (-2, -1), (0, 1))), (0, 1),
+                            (-2, -1))
+            transfer = (readonly(T), readonly(transfer[1][::step, ::step].copy()))
+        maps[step] = _LatticeMaps(readonly(u), readonly(v), readonly(rays), readonly(lens.polarization_axes(rays)),
+                                  readonly(inside), transfer)
+    return maps[step]
+
+
+def _dofp_lattice(camera: Camera, raw: NDArray, step: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Stokes ``(h', w', 3)`` (image frame, DN above black), the mean channel signal ``(h', w')``
+    and the saturation mask (any of the 3x3 neighbours at the top code) at the lattice, by the
+    bilinear demosaicing of :meth:`~polnav.camera.polarizer.DofpLayout.interpolate`: a sample's
+    own channel is its value, the others the mean of the two (same row or column) or four
+    (diagonal) neighbours of that channel, reflected at the border (``BORDER_REFLECT_101``); then
+    ``S = M I`` with ``M`` the Stokes estimator (:func:`_stokes_estimator`, equal to
+    :func:`~polnav.camera.stokes.stokes_from_intensities` to rounding). An odd step alternates
+    the cell position from sample to sample: each of the four sub-lattices of step ``2 step`` has
+    one, so ``S`` is there a fixed combination of the four neighbour means."""
+    sensor, layout = camera.sensor, camera.layout
+    h, w = raw.shape
+    hs, ws = -(-h // step), -(-w // step)
+    padded = cv2.copyMakeBorder(raw, 1, 1, 1, 1, cv2.BORDER_REFLECT_101)
+    M = _stokes_estimator(tuple(layout.angles_rad.tolist()), sensor.extinction_ratio)
+    black = float(sensor.black_level)
+    stokes, mean, top = np.empty((hs, ws, 3)), np.empty((hs, ws)), np.empty((hs, ws), raw.dtype)
+    n = 1 + step % 2  # sub-lattices per axis
+    for pv in range(n):
+        for pu in range(n):
+            def at(dv: int, du: int) -> NDArray:  # raw[v + dv, u + du] on the sub-lattice (a view)
+                return padded[1 + pv * step + dv : 1 + dv + h : n * step, 1 + pu * step + du : 1 + du + w : n * step]
+
+            # the neighbour means at cell offsets (0, 0), (0, 1), (1, 0), (1, 1)
+            diag = np.add(at(-1, -1), at(-1, 1), dtype=np.float64)
+            diag += at(1, -1)
+            diag += at(1, 1)
+            roles = (at(0, 0) - black, np.add(at(0, -1), at(0, 1), dtype=np.float64) * 0.5 - black,
+                     np.add(at(-1, 0), at(1, 0), dtype=np.float64) * 0.5 - black, diag * 0.25 - black)
+            role = 2 * (pv ^ layout.cell_of_channel[:, 0]) + (pu ^ layout.cell_of_channel[:, 1])
+            coef = np.zeros((3, 4))
+            coef[:, role] = M  # coef[j, r]: the weight of role r in S_j
+            part = (slice(pv, None, n), slice(pu, None, n))
+            for j in range(3):
+                terms = [c * x for c, x in zip(coef[j], roles) if abs(c) > 1e-12 * np.abs(coef[j]).max()]
+                stokes[part + (j,)] = sum(terms[1:], terms[0])
+            mean[part] = (roles[0] + roles[1] + roles[2] + roles[3]) * 0.25
+            t = top[part]
+            np.maximum(at(-1, -1), at(-1, 0), out=t)
+            for dv, du in ((-1, 1), (0, -1), (0, 0), (0, 1), (1, -1), (1, 0), (1, 1)):
+                np.maximum(t, at(dv, du), out=t)
+    return stokes, mean, sensor.saturated(top)
+
+
+def stokes_lattice(camera: Camera, frames: list[NDArray], step: int, calibrate: bool = True) -> StokesImage:
+    """The :class:`StokesImage` at the pixels ``(u, v) = step (j, i)`` (every ``step``-th row and
+    column from the top-left pixel), ``(ceil(H / step), ceil(W / step))`` samples, computed from
+    those pixels alone: for a DoFP frame the bilinear demosaicing of
+    ``stokes_image(camera, frames, "interpolate", calibrate)`` at them (the same numbers to
+    rounding: Stokes, ``sigma_dn``, validity, ``var_pattern``, transfer inverse), for a stack
+    the stack's pixels there. Its ``u``, ``v`` are the pixels, so
+    :meth:`StokesImage.independent_samples` keeps all of them when ``step`` is a multiple of 3.
+    The rays, axes and validity maps are computed once per camera and step (read-only)."""
+    if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 1:
+        raise PolnavError(f"the lattice step must be a positive whole number of pixels, got {step!r}")
+    step = int(step)
+    frames = _check_frames(camera, frames)
+    sensor, layout = camera.sensor, camera.layout
+    maps = _lattice_maps(camera, step)
+    if camera.is_dofp:
+        stokes, mean, sat = _dofp_lattice(camera, frames[0], step)
+        var_pattern = interpolation_variance_pattern(layout)
+    else:
+        samples = [f[::step, ::step] for f in frames]
+        channels = layout.stack([sensor.to_signal(f) for f in samples])
+        stokes = stokes_from_intensities(channels, layout.angles_rad, extinction_ratio=sensor.extinction_ratio)
+        mean = np.mean(channels, axis=-1)
+        sat = np.any([sensor.saturated(f) for f in samples], axis=0)
+        var_pattern = np.ones((1, 1, layout.n_channels))
+    inside, transfer_inv = maps.inside, None
+    if calibrate and maps.transfer is not None:  # a mirror: image Stokes back to the incident ones
+        transfer_inv, conditioned = maps.transfer
+        stokes = apply_per_sample(transfer_inv, stokes)
+        inside = inside & conditioned
+    sigma = sensor.dn_noise_sigma(mean)
+    valid = inside & ~sat & ~(stokes[..., 0] < DARK_SIGMAS * sensor.dn_noise_sigma(0.0))
+    return StokesImage(stokes, maps.rays, maps.axes, maps.u, maps.v, sigma, valid, layout.angles_rad,
+                       sensor.extinction_ratio, var_pattern, transfer_inv)
 
 
 @lru_cache(maxsize=16)

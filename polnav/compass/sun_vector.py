@@ -55,7 +55,7 @@ from polnav.camera.inverse import StokesImage, e_vectors
 from polnav.errors import PolnavError
 from polnav.geometry import tangent_basis
 
-__all__ = ["SunFix", "SunFixQuality", "estimate_sun_vector"]
+__all__ = ["SunFix", "SunFixQuality", "estimate_sun_vector", "sample_step"]
 
 #: Tukey biweight tuning constant (95 % efficiency under Gaussian noise).
 TUKEY_C = 4.685
@@ -122,6 +122,30 @@ INIT_TOL_RAD = 1e-4
 GN_TOL_RAD = 1e-6
 #: Candidates looked at per sample kept (a 2-D stride changes the count in coarse steps).
 CANDIDATE_FACTOR = 4.0
+
+
+def sample_step(height: int, width: int, independent_step: int = 1, max_pixels: int = 50_000) -> int:
+    """The stride, in samples of a ``height x width`` grid, between the candidates
+    :func:`estimate_sun_vector` reads from it: the smallest multiple of ``independent_step``
+    (the stride between independent samples: 3 for a full-frame interpolated DoFP image, 1 for
+    superpixels, stacks and lattices of independent samples) that leaves at most about
+    ``CANDIDATE_FACTOR x max_pixels`` candidates. So a camera's sample budget is known before its
+    frame is read: ``stokes_lattice(camera, frames, sample_step(H, W, 3))`` is the image of the
+    candidates of a full-frame interpolated one."""
+    b = int(independent_step)
+    return b * max(1, int(np.ceil(np.sqrt(height * width / b**2 / (CANDIDATE_FACTOR * max_pixels)))))
+
+
+def _independent_stride(img: StokesImage) -> int:
+    """Grid stride between independent samples of a 2-D image: 3 for interpolated channels on a
+    grid whose pitch (pixels between neighbouring samples, from ``u``/``v``) is not a multiple of
+    3 (neighbours share raw pixels), else 1 (a lattice of :func:`~polnav.camera.inverse.stokes_lattice`
+    with such a step, superpixels, stacks)."""
+    if not img.interpolated:
+        return 1
+    h, w = img.u.shape
+    pitch = img.u[0, 1] - img.u[0, 0] if w > 1 else img.v[1, 0] - img.v[0, 0] if h > 1 else 3.0
+    return 1 if round(float(pitch)) % 3 == 0 else 3
 
 
 def _cross(a: NDArray, b: NDArray) -> NDArray:
@@ -249,9 +273,9 @@ def estimate_sun_vector(
     # k-th row and column of a 2-D image so that nothing runs over the full frame; only the valid
     # ones are gathered. Counts are estimated from the candidates (each stands for ``area``).
     if img.stokes.ndim == 3:
-        base = 3 if img.interpolated else 1
+        base = _independent_stride(img)
         h, w = img.valid.shape
-        k = base * max(1, int(np.ceil(np.sqrt(h * w / base**2 / (CANDIDATE_FACTOR * max_pixels)))))
+        k = sample_step(h, w, base, max_pixels)
         rows, cols = np.nonzero(img.valid[::k, ::k])
         sub, area = img.take(k * (rows * w + cols)), (k / base) ** 2
     else:
