@@ -31,6 +31,7 @@ from polnav.checks import array, number
 from polnav.errors import PolnavError
 from polnav.filter import AttitudeFilter, FilterHistory
 from polnav.filter.attitude import MAX_RATE_RAD_S
+from polnav.filter.compiled import kernels
 from polnav.observations import Observation
 
 __all__ = [
@@ -164,111 +165,40 @@ def merge_sources(*sources: Iterable[Event]) -> Iterator[Event]:
         yield ev
 
 
+_NO_ACC = np.zeros((0, 3))
+_NO_SPEED = np.zeros(0)
+
+
 class _GravityBlock:
     """The mean of every block of ``k`` accelerometer samples, each turned into the body frame of
     the block's last sample by the gyro's rotation since it (a boxcar anti-alias against
     vibration without a plain average's lag, like EKF2's delta velocities rotated into one
     frame): to first order, ``a_i -> a_i - (Theta_e - Theta_i) x a_i``, ``Theta`` the gyro's
     integral, so the mean is ``(S_a - Theta_e x S_a + sum Theta_i x a_i) / k``. The airspeed is
-    averaged over the same block. Scalar float arithmetic: a few 3-vectors per sample."""
+    averaged over the same block. Scalar float arithmetic, compiled
+    (:func:`polnav.filter.propagation.gravity_blocks`): a few 3-vectors per sample."""
 
     def __init__(self, k: int) -> None:
         self.k = k
-        self._theta = [0.0, 0.0, 0.0]
-        self._last: tuple[float, list[float]] | None = None
-        self._reset()
-
-    def _reset(self) -> None:
-        self._n = 0
-        self._sa = [0.0, 0.0, 0.0]
-        self._sta = [0.0, 0.0, 0.0]
-        self._v: list[float] = []
+        self._state = np.zeros(17)
 
     def add(self, s: ImuSample) -> tuple[NDArray, float | None] | None:
         """Add a sample; at a block's end, its mean specific force and mean airspeed."""
-        th = self._theta
-        if self._last is not None:
-            t0, w0 = self._last
-            dt = s.t - t0
-            th[0] += w0[0] * dt
-            th[1] += w0[1] * dt
-            th[2] += w0[2] * dt
-        self._last = (s.t, s.gyro_rad_s.tolist())
-        if s.acc_m_s2 is None:
-            return None
-        ax, ay, az = s.acc_m_s2.tolist()
-        sa, sta = self._sa, self._sta
-        sa[0] += ax
-        sa[1] += ay
-        sa[2] += az
-        sta[0] += th[1] * az - th[2] * ay
-        sta[1] += th[2] * ax - th[0] * az
-        sta[2] += th[0] * ay - th[1] * ax
-        if s.airspeed_m_s is not None:
-            self._v.append(s.airspeed_m_s)
-        self._n += 1
-        if self._n < self.k:
-            return None
-        k = self._n
-        mean = np.array([(sa[0] - (th[1] * sa[2] - th[2] * sa[1]) + sta[0]) / k,
-                         (sa[1] - (th[2] * sa[0] - th[0] * sa[2]) + sta[1]) / k,
-                         (sa[2] - (th[0] * sa[1] - th[1] * sa[0]) + sta[2]) / k])
-        v = sum(self._v) / len(self._v) if self._v else None
-        self._reset()
-        th[0] = th[1] = th[2] = 0.0  # only differences within a block count: keep Theta small
-        return mean, v
+        ends, means, speeds = self.add_block(np.array([float(s.t)]), np.asarray(s.gyro_rad_s, dtype=np.float64)[None],
+                                             None if s.acc_m_s2 is None else np.asarray(s.acc_m_s2, dtype=np.float64)[None],
+                                             None if s.airspeed_m_s is None else np.array([float(s.airspeed_m_s)]))
+        return (means[0], speeds[0]) if ends.size else None
 
     def add_block(self, t: NDArray, gyro: NDArray, acc: NDArray | None,
-                  speed: NDArray | None) -> tuple[NDArray[np.intp], NDArray, list[float | None]]:
+                  speed: NDArray | None) -> tuple[NDArray[np.int64], NDArray, list[float | None]]:
         """:meth:`add` for each sample of a run (arrays, ``acc`` and ``speed`` one row per sample
-        or None), the same arithmetic in the same order, in array operations: each block's sums
-        as running sums (``cumsum``) from what the previous samples left. Returns the indices of
-        the samples that end a block, the blocks' means (m, 3) and mean airspeeds."""
-        n = t.size
-        inc = np.zeros((n, 3))  # Theta's increments: the previous sample's rate over the interval
-        inc[1:] = gyro[:-1] * (t[1:] - t[:-1])[:, None]
-        if self._last is not None:
-            inc[0] = np.array(self._last[1]) * (t[0] - self._last[0])
-        self._last = (float(t[-1]), gyro[-1].tolist())
-        if acc is None:
-            self._theta = np.cumsum(np.vstack((self._theta, inc)), axis=0)[-1].tolist()
-            return np.zeros(0, dtype=np.intp), np.zeros((0, 3)), []
-        k, m = self.k, self._n
-        pos = m + np.arange(n)  # the samples' places counted from the current block's first
-        groups = (m + n - 1) // k + 1
-        at = pos // k * (k + 1) + pos % k + 1  # their slots in (groups, k + 1): slot 0 the carry
-
-        def running(values, carry):
-            """The running sums within each block, from ``carry`` in the current one."""
-            buf = np.zeros((groups * (k + 1),) + values.shape[1:])
-            buf[0] = carry
-            buf[at] = values
-            return np.cumsum(buf.reshape((groups, k + 1) + values.shape[1:]), axis=1).reshape(buf.shape)[at]
-
-        th = running(inc, self._theta)
-        sa = running(acc, self._sa)
-        sta = running(np.cross(th, acc), self._sta)  # (np.cross: add's products and differences)
-        ends = np.flatnonzero(pos % k == k - 1)
-        means = (sa[ends] - np.cross(th[ends], sa[ends]) + sta[ends]) / k
-        v0 = self._v
-        if speed is not None:
-            sv = running(speed, sum(v0))
-            count = running(np.ones(n), len(v0))
-            speeds = (sv[ends] / count[ends]).tolist()
-        else:
-            speeds = [sum(v0) / len(v0) if v0 and pos[e] < k else None for e in ends.tolist()]
-        last = n - 1
-        if pos[last] % k == k - 1:  # the run ends a block
-            self._reset()
-            self._theta = [0.0, 0.0, 0.0]
-        else:
-            if pos[last] >= k:
-                v0 = []
-            self._n = int(pos[last] % k + 1)
-            self._theta, self._sa, self._sta = th[last].tolist(), sa[last].tolist(), sta[last].tolist()
-            mine = pos // k == pos[last] // k
-            self._v = v0 + (speed[mine].tolist() if speed is not None else [])
-        return ends, means, speeds
+        or None). Returns the indices of the samples that end a block, the blocks' means (m, 3)
+        and mean airspeeds (None without one)."""
+        n = t.size if acc is not None else 0
+        ends, means, speeds = np.empty(n // self.k + 1, dtype=np.int64), np.empty((n // self.k + 1, 3)), np.empty(n // self.k + 1)
+        m = kernels().gravity_blocks(self._state, float(self.k), t, gyro, _NO_ACC if acc is None else acc,
+                                     _NO_SPEED if speed is None else speed, ends, means, speeds)
+        return ends[:m], means[:m], [None if v != v else v for v in speeds[:m].tolist()]
 
 
 @dataclass

@@ -213,7 +213,8 @@ def test_imu_blocks_are_the_imu_samples(block_size, mode):
 
 def test_gravity_block_over_arrays_is_the_per_sample_mean():
     """_GravityBlock.add_block on runs of any length, starting and ending inside blocks, with and
-    without airspeeds, is add() sample by sample."""
+    without airspeeds, is add() sample by sample (both the compiled gravity_blocks: the state
+    carried across runs)."""
     rng = np.random.default_rng(2)
     n, k = 60, 7
     t = np.cumsum(rng.uniform(0.002, 0.003, n))

@@ -48,7 +48,7 @@ from polnav.filter.quaternion import (
     rotate_inverse_s,
 )
 
-__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ekf_update", "ukf_run"]
+__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ekf_update", "gravity_blocks", "ukf_run"]
 
 #: sha256 of the source of the functions below compiled from other modules, in their order
 DEPENDENCIES = "8d1abed976a8ee5f787da48412ac23825d92efd81fb690565d0a7c6e1b6da7fc"
@@ -528,3 +528,50 @@ def _fuse_gravity(x, P, g, t, gpar, row):
     if out[2] > 0.0:
         P[:, :] = Pn
     row[8], row[9], row[10] = m
+
+
+@njit(cache=True)
+def gravity_blocks(state, k, t, gyro, acc, speed, ends, means, speeds):
+    """The pipeline's gravity blocks (:class:`polnav.pipeline._GravityBlock`, whose docstring has
+    the equations) over the samples ``t`` (n,), ``gyro`` (n, 3), ``acc`` (n, 3) or (0, 3) (none),
+    ``speed`` (n,) or (0,) (none): the mean of every ``k`` accelerometer samples turned into the
+    frame of the block's last, and their mean airspeed (NaN without one). ``state``: ``[count,
+    Theta (3), S_a (3), sum Theta_i x a_i (3), has a last sample, its t, its rate (3), airspeed
+    sum, airspeed count]`` (17,), in place. Writes the ends' sample indices, means and airspeeds
+    into ``ends``, ``means``, ``speeds``; returns how many."""
+    m = 0
+    for s in range(t.shape[0]):
+        if state[10] > 0.0:  # Theta: the previous sample's rate over the interval
+            dt = t[s] - state[11]
+            state[1] += state[12] * dt
+            state[2] += state[13] * dt
+            state[3] += state[14] * dt
+        state[10], state[11], state[12], state[13], state[14] = 1.0, t[s], gyro[s, 0], gyro[s, 1], gyro[s, 2]
+        if acc.shape[0] == 0:
+            continue
+        ax, ay, az = acc[s, 0], acc[s, 1], acc[s, 2]
+        t0, t1, t2 = state[1], state[2], state[3]
+        state[4] += ax
+        state[5] += ay
+        state[6] += az
+        state[7] += t1 * az - t2 * ay
+        state[8] += t2 * ax - t0 * az
+        state[9] += t0 * ay - t1 * ax
+        if speed.shape[0]:
+            state[15] += speed[s]
+            state[16] += 1.0
+        state[0] += 1.0
+        if state[0] < k:
+            continue
+        c = state[0]
+        s0, s1, s2 = state[4], state[5], state[6]
+        means[m, 0] = (s0 - (t1 * s2 - t2 * s1) + state[7]) / c
+        means[m, 1] = (s1 - (t2 * s0 - t0 * s2) + state[8]) / c
+        means[m, 2] = (s2 - (t0 * s1 - t1 * s0) + state[9]) / c
+        speeds[m] = state[15] / state[16] if state[16] > 0.0 else math.nan
+        ends[m] = s
+        m += 1
+        for i in range(10):  # (Theta too: only differences within a block count)
+            state[i] = 0.0
+        state[15] = state[16] = 0.0
+    return m
