@@ -142,16 +142,15 @@ def render_maps(camera: Camera) -> RenderMaps:
 def _build_maps(camera: Camera) -> RenderMaps:
     inside = np.isfinite(camera.pixel_rays[..., 0])
     index = np.flatnonzero(inside)
-    rays = np.take(camera.pixel_rays.reshape(-1, 3), index, axis=0)
-    transfer = camera.lens.stokes_transfer(rays) if len(index) else None
-    d = rays.astype(np.float32)
-    ax = np.take(camera.pixel_axes.reshape(-1, 3), index, axis=0).astype(np.float32)
+    d = np.take(camera.pixel_rays.reshape(-1, 3), index, axis=0)
+    transfer = camera.lens.stokes_transfer(d) if len(index) else None
+    ax = np.take(camera.pixel_axes.reshape(-1, 3), index, axis=0)
     ay = np.cross(d, ax)
     if camera.is_dofp:
         a = camera.layout.angles_rad
         channel = np.take(camera.layout.channel_index_map(camera.height, camera.width).reshape(-1), index)
         if transfer is None:
-            c, s = (np.take(f(a).astype(np.float32), channel)[:, None] for f in (np.cos, np.sin))
+            c, s = (np.take(f(a), channel)[:, None] for f in (np.cos, np.sin))
             ax, ay = c * ax + s * ay, c * ay - s * ax
             analyzers = [(1.0, 0.0)]
         else:
@@ -159,6 +158,7 @@ def _build_maps(camera: Camera) -> RenderMaps:
     else:
         analyzers = [(float(np.cos(2 * a)), float(np.sin(2 * a))) for a in camera.layout.angles_rad]
     planar = None if transfer is None else np.ascontiguousarray(np.moveaxis(transfer, 0, -1), dtype=np.float32)
+    d, ax, ay = (v.astype(np.float32) for v in (d, ax, ay))  # rounded once, from float64
     return RenderMaps(inside, d, ax, ay, planar, analyzers)
 
 
