@@ -8,7 +8,7 @@ from polnav.camera.inverse import stokes_image
 from polnav.camera.presets import default_fisheye_spec, default_pinhole_spec
 from polnav.camera.render import NoiseSpec, Scene, render_frames
 from polnav.compass.ambiguity import up_in_camera
-from polnav.compass.horizon import HorizonFix, estimate_roll_pitch, roll_pitch_from_up
+from polnav.compass.horizon import HorizonFix, estimate_roll_pitch, roll_pitch_from_up, sky_mask
 from polnav.errors import PolnavError
 from polnav.geometry import R_BODY_CAMERA_UP, direction_ned, euler_zyx_to_matrix
 from polnav.sky.rayleigh import RayleighSky
@@ -86,6 +86,39 @@ def test_yaw_does_not_change_roll_pitch(fisheye):
         f = estimate_roll_pitch(render(fisheye, r, p, yaw, sun, 9), fisheye.R_body_camera)
         e = np.array([f.roll_rad - r, f.pitch_rad - p])
         assert f.valid and e @ np.linalg.solve(f.cov, e) < CHI2_2_999
+
+
+def box_mean(x, w, window):
+    """The ``window x window`` mean of ``x`` over the samples of weight ``w`` (zero outside the
+    image), by a padded sum of shifted copies: the definition, in float64."""
+    r = window // 2
+    xp, wp = (np.pad(a, r) for a in (x * w, w))
+    h, v = x.shape
+    num = sum(xp[i:i + h, j:j + v] for i in range(window) for j in range(window))
+    den = sum(wp[i:i + h, j:j + v] for i in range(window) for j in range(window))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return num / den
+
+
+def test_sky_mask_is_its_definition(fisheye):
+    """Sky: the local mean DoP >= dop_min and the mean resultant length of (cos 2 AoP, sin 2 AoP)
+    >= coherence_min over the valid samples of each 5 x 5 box; ground: the other valid samples.
+    Computed in float32 by box sums, so only samples within 1e-5 of a threshold may differ."""
+    img = render(fisheye, 0.2, -0.1, 0.3, direction_ned(np.deg2rad(40.0), 1.0), 4)
+    sky, ground = sky_mask(img)
+    valid = img.valid & np.isfinite(img.rays[..., 0])
+    s = np.where(valid[..., None], img.stokes, 0.0)
+    p = np.hypot(s[..., 1], s[..., 2])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dop = np.where(s[..., 0] > 0, p / s[..., 0], 0.0)
+        c, n = np.where(p > 0, s[..., 1] / p, 0.0), np.where(p > 0, s[..., 2] / p, 0.0)
+    w = valid.astype(float)
+    dop_m = box_mean(dop, w, 5)
+    coh = np.hypot(box_mean(c, w, 5), box_mean(n, w, 5))
+    want = valid & (dop_m >= 0.1) & (coh >= 0.8)
+    near = (np.abs(dop_m - 0.1) < 1e-5) | (np.abs(coh - 0.8) < 1e-5)
+    assert np.array_equal(sky & ~near, want & ~near) and np.array_equal(ground, valid & ~sky)
+    assert sky.sum() > 1000 and ground.sum() > 1000
 
 
 def test_no_fix_when_the_horizon_is_not_in_view():

@@ -4,7 +4,7 @@ The sky is strongly polarized with a smooth AoP field; the ground is weakly pola
 measured AoP is rough (its small polarized part drowns in the noise). So:
 
 1. **Segmentation.** A sample is *sky* when its local DoP (a ``window x window`` box mean of the
-   valid samples, ``cv2.blur``) is at least ``dop_min`` and the local AoP coherence (the mean
+   valid samples, by ``cv2.boxFilter`` sums) is at least ``dop_min`` and the local AoP coherence (the mean
    resultant length of ``(cos 2 AoP, sin 2 AoP)`` over the same window, 1 for a smooth field,
    near 0 for noise) is at least ``coherence_min``; any other valid sample is *ground*.
 2. **Transitions.** ``n_lines`` radial lines from the image centre (the sample closest to the
@@ -42,7 +42,6 @@ Frames: ``up_camera`` in the OpenCV camera frame of ``img.rays``; roll and pitch
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -107,12 +106,44 @@ def roll_pitch_from_up(up_body: ArrayLike, cov_body: ArrayLike | None = None
     return roll, pitch, J @ C @ J.T
 
 
-def _box_mean(x: NDArray, w: NDArray, window: int) -> NDArray:
-    """Mean of ``x`` over the ``w``-weighted samples of each ``window x window`` box."""
-    num = cv2.blur((x * w).astype(np.float32), (window, window), borderType=cv2.BORDER_CONSTANT)
-    den = cv2.blur(w.astype(np.float32), (window, window), borderType=cv2.BORDER_CONSTANT)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 1e-6, num / den, np.nan).astype(np.float64)
+def _masked(x: NDArray, valid: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """``x`` where ``valid``, else 0, as float32."""
+    out = np.zeros(valid.shape, np.float32)
+    np.copyto(out, x, casting="same_kind", where=valid)
+    return out
+
+
+def _nanmedian_rows(x: NDArray, keep: NDArray[np.bool_]) -> NDArray:
+    """Median of each row's ``x[keep]`` (NaN for a row with none): ``np.nanmedian`` of the masked
+    rows, by one sort (NaN sorts last)."""
+    v = np.sort(np.where(keep, x, np.nan), axis=1)
+    n = keep.sum(1)
+    rows = np.arange(len(v))
+    lo, hi = v[rows, np.maximum(n - 1, 0) // 2], v[rows, n // 2 - (n == 0)]
+    return np.where(n > 0, 0.5 * (lo + hi), np.nan)
+
+
+def _classify(img: StokesImage, window: int, dop_min: float, coherence_min: float
+              ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float32]]:
+    """``(sky, ground, P)`` of :func:`sky_mask`, ``P = |(S1, S2)|`` (0 off the valid samples),
+    in float32 (the box means are float32 anyway). The tests on the means compare their box
+    sums: ``sum(DoP) >= dop_min sum(1)``, ``|sum(S1, S2) / P| >= coherence_min sum(1)``."""
+    valid = np.asarray(img.valid, bool) & np.isfinite(img.rays[..., 0])
+    s0, s1, s2 = (_masked(img.stokes[..., i], valid) for i in range(3))
+    p = np.sqrt(s1 * s1 + s2 * s2)
+    dop, c2, n2 = (np.zeros(valid.shape, np.float32) for _ in range(3))
+    np.divide(p, s0, out=dop, where=s0 > 0)
+    polarized = p > 0
+    np.divide(s1, p, out=c2, where=polarized)
+    np.divide(s2, p, out=n2, where=polarized)
+
+    def box(x: NDArray) -> NDArray:
+        return cv2.boxFilter(x, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
+
+    n = box(valid.astype(np.float32))
+    mc, ms = box(c2), box(n2)
+    sky = valid & (box(dop) >= dop_min * n) & (mc * mc + ms * ms >= (coherence_min * n) ** 2)
+    return sky, valid & ~sky, p
 
 
 def sky_mask(img: StokesImage, *, window: int = 5, dop_min: float = 0.1,
@@ -120,19 +151,8 @@ def sky_mask(img: StokesImage, *, window: int = 5, dop_min: float = 0.1,
     """``(sky, ground)`` boolean ``(h, w)`` maps of the valid samples by polarization: sky where
     the local mean DoP is at least ``dop_min`` and the local coherence of ``2 AoP`` (mean
     resultant length over a ``window x window`` box) is at least ``coherence_min``."""
-    valid = np.asarray(img.valid, bool) & np.isfinite(img.rays[..., 0])
-    s = np.where(valid[..., None], img.stokes, 0.0)
-    s0 = s[..., 0]
-    p = np.hypot(s[..., 1], s[..., 2])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        dop = np.where(s0 > 0, p / s0, 0.0)
-        c2, s2 = np.where(p > 0, s[..., 1] / p, 0.0), np.where(p > 0, s[..., 2] / p, 0.0)
-    w = valid.astype(np.float64)
-    dop_m = _box_mean(dop, w, window)
-    coh = np.hypot(_box_mean(c2, w, window), _box_mean(s2, w, window))
-    with np.errstate(invalid="ignore"):
-        sky = valid & (dop_m >= dop_min) & (coh >= coherence_min)
-    return sky, valid & ~sky
+    sky, ground, _ = _classify(img, window, dop_min, coherence_min)
+    return sky, ground
 
 
 def _remap(a: NDArray, mx: NDArray, my: NDArray, interp: int) -> NDArray:
@@ -141,74 +161,91 @@ def _remap(a: NDArray, mx: NDArray, my: NDArray, interp: int) -> NDArray:
     return out.astype(np.float64)
 
 
+def _counts(x: NDArray[np.bool_]) -> NDArray[np.int32]:
+    """Prefix counts along the lines, ``c[:, j]`` = number of True in ``x[:, :j]`` (``(n, m + 1)``)."""
+    c = np.zeros((x.shape[0], x.shape[1] + 1), np.int32)
+    np.cumsum(x, axis=1, dtype=np.int32, out=c[:, 1:])
+    return c
+
+
+def _edge(pv: NDArray, wv: NDArray, k: NDArray, run: int) -> NDArray:
+    """The edge on each line, in samples along it (NaN where none), from the polarized intensity
+    ``pv`` and the valid fraction ``wv`` (bilinear, ``(lines, n)``) about the sky/ground split
+    ``k``: where ``P`` crosses half-way between its sky level (the median 3 to ``run`` + 1
+    samples inside ``k``) and its ground level (2 to ``run`` samples beyond, the fully valid
+    ones; 0 when the ground run is all at the rim), the outermost crossing in ``[k - 4, k + 3]``
+    interpolated linearly."""
+    n = pv.shape[1]
+    li = np.arange(len(k))[:, None]
+    off = np.arange(2, run + 1)[None, :]
+    p_sky = np.median(pv[li, np.clip(k[:, None] - off - 1, 0, n - 1)], axis=1)
+    g_idx = np.clip(k[:, None] + off, 0, n - 1)
+    p_gnd = _nanmedian_rows(pv[li, g_idx], wv[li, g_idx] > 0.999)
+    half = 0.5 * (p_sky + np.nan_to_num(p_gnd, nan=0.0))
+    # the outermost j with P[j] >= half > P[j + 1]
+    j = np.clip(k[:, None] + np.arange(-4, 4)[None, :], 0, n - 2)
+    a, b = pv[li, j], pv[li, j + 1]
+    cross = (a >= half[:, None]) & (b < half[:, None]) & (wv[li, j] > 0.999) & (wv[li, j + 1] > 0.999)
+    last = (cross.shape[1] - 1 - np.argmax(cross[:, ::-1], axis=1))[:, None]
+    aa, bb = np.take_along_axis(a, last, 1)[:, 0], np.take_along_axis(b, last, 1)[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.clip((aa - half) / (aa - bb), 0.0, 1.0)
+    return np.where(cross.any(1) & (p_sky > 0), np.take_along_axis(j, last, 1)[:, 0] + frac, np.nan)
+
+
 def _horizon_points(img: StokesImage, n_lines: int, window: int, dop_min: float, coherence_min: float,
                     min_ground_run: float) -> tuple[NDArray, NDArray]:
     """Horizon rays ``(n, 3)`` and rays a few samples on their sky side ``(n, 3)``."""
     h, w = img.valid.shape
-    sky, ground = sky_mask(img, window=window, dop_min=dop_min, coherence_min=coherence_min)
+    sky, ground, p = _classify(img, window, dop_min, coherence_min)
     valid = sky | ground
-    rays = np.where(valid[..., None], img.rays, 0.0)
-    iz = int(np.argmax(np.where(valid, rays[..., 2], -np.inf)))
+    if not valid.any():
+        return np.empty((0, 3)), np.empty((0, 3))
+    iz = int(np.argmax(np.where(valid, img.rays[..., 2], -np.inf)))
     r0, c0 = divmod(iz, w)
-    n_r = int(np.ceil(np.hypot(h, w) / _STEP))
+    run = int(np.ceil(min_ground_run / _STEP))
+    # the lines end past the farthest valid sample (what lies beyond is neither sky nor ground
+    # and changes nothing below): the farthest corner of their bounding box, plus the windows
+    rows, cols = np.flatnonzero(valid.any(1)), np.flatnonzero(valid.any(0))
+    reach = max(np.hypot(r - r0, c - c0) for r in (rows[0], rows[-1]) for c in (cols[0], cols[-1]))
+    n_r = min(int(np.ceil(np.hypot(h, w) / _STEP)), int(np.ceil((reach + 2.0) / _STEP)) + run + 6)
     phi = np.arange(n_lines) * (2 * np.pi / n_lines)
     rad = np.arange(n_r) * _STEP
     mx = (c0 + np.cos(phi)[:, None] * rad[None, :]).astype(np.float32)
     my = (r0 + np.sin(phi)[:, None] * rad[None, :]).astype(np.float32)
-    sky_l = _remap(sky.astype(np.float32), mx, my, cv2.INTER_NEAREST) > 0.5
-    gnd_l = _remap(ground.astype(np.float32), mx, my, cv2.INTER_NEAREST) > 0.5
+    sky_c = _counts(cv2.remap(sky.view(np.uint8), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT) > 0)
+    gnd_c = _counts(cv2.remap(ground.view(np.uint8), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT) > 0)
     # outermost transition: scanning inward from the line's end, each ground sample counts +1 and
     # each sky sample -outer_penalty; k maximizes that (ties: outermost), so what lies beyond k
     # is ground up to the end of the field of view (an unpolarized patch inside the sky, e.g.
-    # around the sun, is followed by sky again and is passed over)
-    val = gnd_l.astype(float) - _OUTER_PENALTY * sky_l
-    score = np.concatenate([np.cumsum(val[:, ::-1], axis=1)[:, ::-1], np.zeros((n_lines, 1))], 1)
-    k = score.shape[1] - 1 - np.argmax(score[:, ::-1], axis=1)  # samples [k, n) ground
-    run = int(np.ceil(min_ground_run / _STEP))
-    idx = np.arange(n_r)[None, :]
-    after = (idx >= k[:, None]) & (idx < k[:, None] + run)
-    before = (idx < k[:, None]) & (idx >= k[:, None] - run)
-    n_after = after.sum(1)
-    ok = ((k > run) & (n_after == run)
-          & ((gnd_l & after).sum(1) >= 0.8 * run) & ((sky_l & before).sum(1) >= 0.8 * run))
+    # around the sun, is followed by sky again and is passed over). The score beyond k is the
+    # line's total minus the prefix before k, so k is the outermost minimum of the prefix.
+    prefix = gnd_c - int(_OUTER_PENALTY) * sky_c
+    k = n_r - np.argmin(prefix[:, ::-1], axis=1)  # samples [k, n) ground
+
+    def count(c: NDArray, lo: NDArray, hi: NDArray) -> NDArray:  # True samples in [lo, hi) of each line
+        at = lambda i: np.take_along_axis(c, np.clip(i, 0, n_r)[:, None], 1)[:, 0]  # noqa: E731
+        return at(hi) - at(lo)
+
+    ok = ((k > run) & (k + run <= n_r) & (count(gnd_c, k, k + run) >= 0.8 * run)
+          & (count(sky_c, k - run, k) >= 0.8 * run))
     if not ok.any():
         return np.empty((0, 3)), np.empty((0, 3))
     lines = np.flatnonzero(ok)
     # sub-sample refinement on the polarized intensity P (bilinear along the line)
-    p = np.where(valid, np.hypot(img.stokes[..., 1], img.stokes[..., 2]), 0.0)
     pv = _remap(p, mx[lines], my[lines], cv2.INTER_LINEAR)
     wv = _remap(valid.astype(np.float32), mx[lines], my[lines], cv2.INTER_LINEAR)
-    kk = k[lines]
-    li = np.arange(len(lines))[:, None]
-    off = np.arange(2, run + 1)[None, :]
-    p_sky = np.median(pv[li, np.clip(kk[:, None] - off - 1, 0, n_r - 1)], axis=1)
-    g_idx = np.clip(kk[:, None] + off, 0, n_r - 1)
-    full = wv[li, g_idx] > 0.999
-    with warnings.catch_warnings():  # a line whose ground run is all at the rim: level 0
-        warnings.simplefilter("ignore", RuntimeWarning)
-        p_gnd = np.nanmedian(np.where(full, pv[li, g_idx], np.nan), axis=1)
-    half = 0.5 * (p_sky + np.nan_to_num(p_gnd, nan=0.0))
-    # crossing in [k - 4, k + 3]: the outermost j with P[j] >= half > P[j + 1]
-    span = np.arange(-4, 4)[None, :]
-    j = np.clip(kk[:, None] + span, 0, n_r - 2)
-    a, b = pv[li, j], pv[li, j + 1]
-    cross = (a >= half[:, None]) & (b < half[:, None]) & (wv[li, j] > 0.999) & (wv[li, j + 1] > 0.999)
-    has = cross.any(1) & (p_sky > 0)
-    last = cross.shape[1] - 1 - np.argmax(cross[:, ::-1], axis=1)
-    jj = j[np.arange(len(lines)), last]
-    aa, bb = a[np.arange(len(lines)), last], b[np.arange(len(lines)), last]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.clip((aa - half) / (aa - bb), 0.0, 1.0)
-    r_edge = (jj + frac) * _STEP
-    keep = has & np.isfinite(r_edge)
-    lines, r_edge, kk = lines[keep], r_edge[keep], kk[keep]
+    r_edge = _edge(pv, wv, k[lines], run) * _STEP
+    keep = np.isfinite(r_edge)
+    lines, r_edge = lines[keep], r_edge[keep]
     if not len(lines):
         return np.empty((0, 3)), np.empty((0, 3))
+    rays = [_masked(img.rays[..., i], valid) for i in range(3)]
 
     def rays_at(radius: NDArray) -> NDArray:
         x = (c0 + np.cos(phi[lines]) * radius).astype(np.float32)[None, :]
         y = (r0 + np.sin(phi[lines]) * radius).astype(np.float32)[None, :]
-        d = np.stack([_remap(rays[..., i], x, y, cv2.INTER_LINEAR)[0] for i in range(3)], -1)
+        d = np.stack([_remap(r, x, y, cv2.INTER_LINEAR)[0] for r in rays], -1)
         n = np.linalg.norm(d, axis=1, keepdims=True)
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(n > 0.5, d / n, np.nan)
