@@ -15,11 +15,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from polnav.camera.camera import Camera
-from polnav.camera.inverse import stokes_image
+from polnav.camera.inverse import stokes_lattice
 from polnav.compass.ambiguity import SunChoice, resolve_sun, up_in_camera
 from polnav.compass.heading import NIGHT_ELEVATION_DEG, HeadingFix, heading_from_sun
 from polnav.compass.horizon import HorizonFix, estimate_roll_pitch
-from polnav.compass.sun_vector import SunFix, estimate_sun_vector
+from polnav.compass.sun_vector import SunFix, estimate_sun_vector, sample_step
 from polnav.checks import number, vector
 from polnav.errors import PolnavError
 from polnav.observations import HeadingObservation, Observation, RollPitchObservation, SunObservation
@@ -149,8 +149,9 @@ def observe_exposure(camera: Camera, frames: list[np.ndarray], *, ephemeris: Eph
         reason = (f"night: the sun is {np.rad2deg(ephemeris.elevation_rad):.1f} deg high "
                   f"(below {NIGHT_ELEVATION_DEG:g})")
         return CompassFix(None, None, None, None, ephemeris, R, reason)
-    # interpolated DoFP channels: a superpixel's four analyzers look along four rays (docs/compass.md)
-    img = stokes_image(camera, frames, method="interpolate")
+    # interpolated DoFP channels (a superpixel's four analyzers look along four rays), at the
+    # estimator's candidates only; the horizon reads the same lattice (docs/compass.md)
+    img = stokes_lattice(camera, frames, sample_step(camera.height, camera.width, 3 if camera.is_dofp else 1))
     horizon = estimate_roll_pitch(img, R)
     if roll_pitch_rad is None and horizon.valid:
         tilt = RollPitchObservation(t=0.0, roll_pitch_rad=[horizon.roll_rad, horizon.pitch_rad], cov_rad2=horizon.cov)
