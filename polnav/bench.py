@@ -1,6 +1,6 @@
 """``polnav bench``: what a user measures on their own computer. Throughput and latency of the
 solar position, rendering, the Stokes image, the compass on a few frames and the attitude
-filter's step.
+filter's step; the live companion's latency and CPU against the autopilot stand-in.
 
 Each figure is the best of ``repeat`` timed runs (after one warm-up), wall clock, with numpy's
 own threading as installed. The long accuracy benchmarks are in ``sims/`` (docs/benchmarks.md).
@@ -23,10 +23,11 @@ from polnav.errors import PolnavError
 if TYPE_CHECKING:
     from polnav.filter import AttitudeFilter
 
-__all__ = ["BENCH_NAMES", "BENCHES", "bench_compass", "bench_filter", "bench_filter_speed", "bench_render",
-           "bench_replay", "bench_stokes", "bench_sun", "best_time", "compass_cases", "one_core", "report", "run_benchmarks"]
+__all__ = ["BENCH_NAMES", "BENCHES", "bench_compass", "bench_filter", "bench_filter_speed", "bench_pipeline",
+           "bench_render", "bench_replay", "bench_stokes", "bench_sun", "best_time", "compass_cases", "one_core", "report",
+           "run_benchmarks"]
 
-BENCH_NAMES = ("sun", "render", "stokes", "compass", "filter", "replay")
+BENCH_NAMES = ("sun", "render", "stokes", "compass", "filter", "replay", "pipeline")
 
 Rows = Iterator[tuple[str, str]]
 
@@ -306,8 +307,31 @@ def bench_replay(repeat: int, duration_s: float = 60.0, imu_rate_hz: float = 400
         yield f"replay render: {n_render} frames 1224x1024 (render + compass + filter)", f"{n_render / best:.2f} frames/s"
 
 
+def bench_pipeline(repeat: int, n_frames: int = 40) -> Rows:
+    """The live companion against the autopilot stand-in in its own process
+    (:func:`polnav.companion.latency.companion_latency`): ``n_frames`` recorded exposures at
+    10 Hz and a 200 Hz IMU, at 612x512 and 1224x1024; the latency from exposure to ODOMETRY on
+    the wire (p50 / p99; the target is a p99 under 50 ms at 612x512) and the CPU of the whole
+    companion (all its threads), with the frames the busy compass dropped. It runs in real time,
+    once per size: ``repeat`` does not apply, the percentiles are over the run's exposures."""
+    from polnav.camera.camera import Camera
+    from polnav.camera.presets import default_fisheye_spec
+    from polnav.companion.latency import companion_latency
+
+    for w, h in ((612, 512), (1224, 1024)):
+        r = companion_latency(Camera(default_fisheye_spec(w, h)), n_frames=n_frames)
+        head = f"pipeline {w}x{h}, 10 Hz camera, 200 Hz IMU"
+        target = " (target p99 < 50 ms)" if (w, h) == (612, 512) else ""
+        lat = "no fix" if r["latency_p50_ms"] is None else (
+            f"{r['latency_p50_ms']:.0f} / {r['latency_p99_ms']:.0f} ms of {r['latency_samples']} fixes")
+        yield f"{head}: exposure -> ODOMETRY on the wire p50 / p99", lat + target
+        yield (f"{head}: CPU of the companion", f"{100 * r['cpu_cores']:.0f} % of one core ({r['dropped']} of "
+               f"{r['frames']} frames dropped)")
+
+
 BENCHES: dict[str, Callable[[int], Rows]] = {"sun": bench_sun, "render": bench_render, "stokes": bench_stokes,
-                                            "compass": bench_compass, "filter": bench_filter, "replay": bench_replay}
+                                            "compass": bench_compass, "filter": bench_filter, "replay": bench_replay,
+                                            "pipeline": bench_pipeline}
 
 
 def report(title: str, rows: Iterable[tuple[str, str]], repeat: int | None = None) -> list[tuple[str, str]]:

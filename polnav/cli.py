@@ -254,12 +254,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--print-params", action="store_true",
                    help="print the ArduPilot and PX4 parameters to set for --send, and exit")
 
-    p = sub.add_parser("bench", help="measure speed on this computer: sun, rendering, Stokes, compass, filter step",
-                       description="Quick benchmarks of what runs on a companion computer (about a minute). The long "
+    p = sub.add_parser("bench", help="measure speed on this computer: sun, rendering, Stokes, compass, filter step, "
+                       "the companion pipeline's latency",
+                       description="Quick benchmarks of what runs on a companion computer (a minute or two; pipeline "
+                                   "runs the companion in real time against an autopilot stand-in). The long "
                                    "accuracy benchmarks (BROAD, the flight Monte Carlo, the compass and mirror "
                                    "calibration benches) are scripts in sims/.")
     p.add_argument("what", nargs="*", type=_bench_name, metavar="NAME",
-                   help="which benchmarks: sun, render, stokes, compass, filter, replay (default: all)")
+                   help="which benchmarks: sun, render, stokes, compass, filter, replay, pipeline (default: all)")
     p.add_argument("--repeat", type=_number(1, 1000, integer=True), default=5, metavar="N",
                    help="timed repetitions, best is reported (default 5)")
     return parser

@@ -44,11 +44,12 @@ def camera():
     return Camera(default_fisheye_spec(306, 256))
 
 
-def stand_in(flavour: str, flight, port: int, **params) -> StandIn:
-    """The stand-in sending to the companion's ``udpin`` port, set up as --print-params says
-    (``params`` over that)."""
+def stand_in(flavour: str, flight, port: int | None, **params) -> StandIn:
+    """The stand-in sending to the companion's ``udpin`` port (None: answering whoever sent to it
+    last, a router), set up as --print-params says (``params`` over that)."""
     printed = {p.name: p.value for p in required_params(flavour, attitude_age_ms=STATE_AGE_MS, send="odometry")}
-    return StandIn(flavour, flight=flight, peer=("127.0.0.1", port), params={**printed, **params})
+    return StandIn(flavour, flight=flight, peer=None if port is None else ("127.0.0.1", port),
+                   params={**printed, **params})
 
 
 def run(flavour: str, flight, camera, duration_s: float, faults: Callable[[StandIn], None] | None = None, *,
@@ -146,16 +147,16 @@ def test_link_drop_and_reboot_resume_with_fresh_samples(flight, camera):
     marks = {}
 
     def faults(ap: StandIn) -> None:
-        time.sleep(4.0)
+        time.sleep(3.5)
         marks["drop"] = time.monotonic()
-        ap.drop_link(4.5)
-        time.sleep(4.5)
+        ap.drop_link(3.6)  # the companion sees it lost after 3 s
+        time.sleep(3.6)
         marks["back"] = time.monotonic()
-        time.sleep(4.0)
+        time.sleep(3.4)
         marks["reboot"] = time.monotonic()
         ap.reboot()
 
-    comp, ap, summary = run("ardupilot", flight, camera, 17.0, faults)
+    comp, ap, summary = run("ardupilot", flight, camera, 13.5, faults)
     log = "\n".join(comp.log)
     assert "link lost" in log and "link back" in log and "rebooted" in log
     assert summary["link"]["lost"] == 1 and summary["link"]["reboots"] >= 1

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import time
 
 import pytest
@@ -14,15 +13,10 @@ import pytest
 from polnav.errors import PolnavError
 from polnav.mavlink import link as link_mod
 from polnav.mavlink.link import COMPONENT_ID, SENDABLE, Link
+from polnav.mavlink.standin import free_udp_port
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Peer:
@@ -72,7 +66,7 @@ def pump(link: Link, peer: Peer, seconds: float, *, beat: bool = True, each=None
 
 @pytest.fixture
 def port():
-    return _free_port()
+    return free_udp_port()
 
 
 @pytest.fixture

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import socket
-import subprocess
 import time
 
 import numpy as np
@@ -17,7 +15,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from polnav.mavlink import gps_input_yaw_message, odometry_message
-from polnav.mavlink.standin import StandIn
+from polnav.mavlink.standin import StandIn, free_udp_port, mavproxy
 from polnav.sim import simulate_flight
 
 FLIGHT = simulate_flight(30.0, 400.0, seed=3)
@@ -336,43 +334,29 @@ def test_imu_stream_stops_on_demand(px4):
     assert count(c, 0.3).get("HIGHRES_IMU", 0) >= 10
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.skipif(shutil.which("mavproxy.py") is None, reason="MAVProxy (the test extra) is not installed")
 def test_through_mavproxy_with_a_link_drop(tmp_path):
     """MAVProxy routes between the client and the stand-in as on a vehicle; the stand-in's link
     drops for 2 s in the middle and ODOMETRY is accepted again after it."""
-    with StandIn("ardupilot", flight=FLIGHT) as s:
-        out = free_port()
-        proxy = subprocess.Popen(
-            ["mavproxy.py", f"--master=udpout:127.0.0.1:{s.port}", f"--out=udpin:127.0.0.1:{out}", "--daemon",
-             "--non-interactive", "--nowait", "--default-modules=", f"--state-basedir={tmp_path}"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
-        try:
-            c = connect(f"udpout:127.0.0.1:{out}")
-            end = time.monotonic() + 10.0
-            hb = None
-            while hb is None and time.monotonic() < end:  # MAVProxy takes a moment to start
-                c.mav.heartbeat_send(mav2.MAV_TYPE_ONBOARD_CONTROLLER, mav2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                hb = c.recv_match(type="HEARTBEAT", condition="HEARTBEAT.get_srcSystem() == 1 and "
-                                  "HEARTBEAT.autopilot == 3", blocking=True, timeout=0.5)
-            assert hb is not None, "no autopilot HEARTBEAT through MAVProxy"
-            assert request(c, 30, 10.0) == mav2.MAV_RESULT_ACCEPTED
-            send_odometry(c, s, 20)
-            settle(s, 20)  # every sample through MAVProxy before the drop (none still in flight)
-            before = s.accepted
-            s.drop_link(2.0)
-            send_odometry(c, s, 30)  # 1.5 s of the 2 s drop (a margin for MAVProxy's latency): all lost
-            time.sleep(0.6)
-            assert s.accepted == before
-            send_odometry(c, s, 20)
-            settle(s, before + 20)
-            assert before == 20 and s.accepted == 40 and not s.rejected
-            assert wait(c, "ATTITUDE") is not None and s.forbidden == []
-        finally:
-            proxy.terminate()
-            proxy.wait(timeout=10)
+    out = free_udp_port()
+    with StandIn("ardupilot", flight=FLIGHT) as s, mavproxy(s.port, out, tmp_path):
+        c = connect(f"udpout:127.0.0.1:{out}")
+        end = time.monotonic() + 10.0
+        hb = None
+        while hb is None and time.monotonic() < end:  # MAVProxy takes a moment to start
+            c.mav.heartbeat_send(mav2.MAV_TYPE_ONBOARD_CONTROLLER, mav2.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            hb = c.recv_match(type="HEARTBEAT", condition="HEARTBEAT.get_srcSystem() == 1 and "
+                              "HEARTBEAT.autopilot == 3", blocking=True, timeout=0.5)
+        assert hb is not None, "no autopilot HEARTBEAT through MAVProxy"
+        assert request(c, 30, 10.0) == mav2.MAV_RESULT_ACCEPTED
+        send_odometry(c, s, 20)
+        settle(s, 20)  # every sample through MAVProxy before the drop (none still in flight)
+        before = s.accepted
+        s.drop_link(2.0)
+        send_odometry(c, s, 30)  # 1.5 s of the 2 s drop (a margin for MAVProxy's latency): all lost
+        time.sleep(0.6)
+        assert s.accepted == before
+        send_odometry(c, s, 20)
+        settle(s, before + 20)
+        assert before == 20 and s.accepted == 40 and not s.rejected
+        assert wait(c, "ATTITUDE") is not None and s.forbidden == []

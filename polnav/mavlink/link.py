@@ -29,6 +29,8 @@ the companion's monotonic clock; :attr:`Link.events` says what happened to the l
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import os
 import time
@@ -134,9 +136,10 @@ def _connect(uri: str, system: int) -> Any:
     os.environ["MAVLINK20"] = "1"  # pymavlink picks the wire protocol from this when it loads a dialect
     from pymavlink import mavutil
 
-    try:
-        conn = mavutil.mavlink_connection(device, baud=baud, source_system=system, source_component=COMPONENT_ID,
-                                          dialect="ardupilotmega", autoreconnect=scheme == "tcp")
+    try:  # pymavlink prints its TCP retries: the failure is said here, in one line
+        with contextlib.redirect_stdout(io.StringIO()):
+            conn = mavutil.mavlink_connection(device, baud=baud, source_system=system, source_component=COMPONENT_ID,
+                                              dialect="ardupilotmega", autoreconnect=scheme == "tcp")
     except (OSError, ValueError) as e:
         why = (e.strerror if isinstance(e, OSError) else None) or str(e) or type(e).__name__
         raise PolnavError(f"{uri}: cannot open the MAVLink link: {why[0].lower() + why[1:]}") from None

@@ -58,22 +58,28 @@ from __future__ import annotations
 import math
 import os
 import select
+import shutil
 import socket
+import subprocess
 import threading
 import time
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v10 import ardupilotmega as mav1
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from polnav.errors import PolnavError
 from polnav.mavlink.params import required_params
 from polnav.sim import Flight, simulate_flight
 
 __all__ = ["ARDUPILOT_DEFAULTS", "FLAVOURS", "PX4_DEFAULTS", "ArduPilotRules", "Fused", "PX4Rules", "PX4Timesync",
-           "StandIn", "Verdict", "euler_yaw", "free_udp_port"]
+           "StandIn", "Verdict", "euler_yaw", "free_udp_port", "mavproxy"]
 
 FLAVOURS = ("ardupilot", "px4")
 
@@ -139,6 +145,26 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]
+
+
+@contextmanager
+def mavproxy(stand_in_port: int, out_port: int, state_dir: str | Path) -> Iterator[subprocess.Popen]:
+    """MAVProxy routing between the stand-in listening on ``stand_in_port`` (its ``--master``,
+    which the stand-in answers as whoever sent to it last) and a companion sending to
+    ``out_port`` (``--out=udpin``: the companion's ``udpout:127.0.0.1:<out_port>``), as a router
+    does on a vehicle: headless, no modules, its state files in ``state_dir``; stopped on exit.
+    MAVProxy (``mavproxy.py``) is in polnav's test extra."""
+    if shutil.which("mavproxy.py") is None:
+        raise PolnavError("mavproxy.py is not installed (pip install 'polnav[test]')")
+    proxy = subprocess.Popen(
+        ["mavproxy.py", f"--master=udpout:127.0.0.1:{stand_in_port}", f"--out=udpin:127.0.0.1:{out_port}", "--daemon",
+         "--non-interactive", "--nowait", "--default-modules=", f"--state-basedir={state_dir}"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=state_dir)
+    try:
+        yield proxy
+    finally:
+        proxy.terminate()
+        proxy.wait(timeout=10)
 
 
 def _rejected(reason: str) -> Verdict:
