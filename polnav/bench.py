@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from polnav.filter import AttitudeFilter
 
 __all__ = ["BENCH_NAMES", "BENCHES", "bench_compass", "bench_filter", "bench_filter_speed", "bench_pipeline",
-           "bench_render", "bench_replay", "bench_stokes", "bench_sun", "best_time", "compass_cases", "one_core", "report",
-           "run_benchmarks"]
+           "bench_render", "bench_replay", "bench_stokes", "bench_sun", "best_time", "compass_cases", "one_core",
+           "report", "run_benchmarks"]
 
 BENCH_NAMES = ("sun", "render", "stokes", "compass", "filter", "replay", "pipeline")
 

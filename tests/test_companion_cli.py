@@ -102,8 +102,9 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("args,said", BAD, ids=["uri", "port-range", "port-in-use", "tcp-refused", "camera-file", "frames-dir",
-                                                "video-file", "video-size", "source-kind", "recording-file"])
+@pytest.mark.parametrize("args,said", BAD, ids=["uri", "port-range", "port-in-use", "tcp-refused", "camera-file",
+                                                "frames-dir", "video-file", "video-size", "source-kind",
+                                                "recording-file"])
 def test_bad_input_is_one_line_and_exit_2(args, said, camera_file, tmp_path, capfd):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
         busy.bind(("127.0.0.1", 0))

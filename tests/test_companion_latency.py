@@ -46,6 +46,7 @@ def test_bench_pipeline_prints_its_rows(capsys, monkeypatch):
     assert main(["bench", "pipeline", "--repeat", "1"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("polnav bench on ") and len(out) == 5
-    assert out[1].split()[:2] == ["pipeline", "612x512,"] and out[1].endswith("40 / 49 ms of 7 fixes (target p99 < 50 ms)")
+    assert out[1].split()[:2] == ["pipeline", "612x512,"]
+    assert out[1].endswith("40 / 49 ms of 7 fixes (target p99 < 50 ms)")
     assert out[2].endswith("41 % of one core (3 of 9 frames dropped)") and "1224x1024" in out[3]
     assert "pipeline" in polnav.bench.BENCH_NAMES

@@ -2,8 +2,9 @@
 
 A :class:`FrameSource` is an iterator of ``(t_exposure, frames)``: the exposure time in seconds
 on the companion's monotonic clock (the clock the link stamps the autopilot's IMU on, through
-the time sync; ``time.monotonic()`` unless the link is given another) and the exposure's raw frames as the camera file describes them (one DoFP mosaic,
-or one image per polarizer angle, at the camera's size and bit depth). It paces itself (a real
+the time sync; ``time.monotonic()`` unless the link is given another) and the exposure's raw
+frames as the camera file describes them (one DoFP mosaic, or one image per polarizer angle, at
+the camera's size and bit depth). It paces itself (a real
 camera blocks until its next frame) and ends when :meth:`FrameSource.close` is called or it has
 no more frames. :func:`open_source` makes one from the command line's ``--source``:
 

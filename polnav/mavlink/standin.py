@@ -13,6 +13,10 @@ API (stable; polnav's end-to-end tests and ``polnav bench pipeline`` use it)::
         ap.forbidden                         # [(message type, str(message))]: must stay empty
         ap.summary()                         # all counters as a dict
 
+    out = free_udp_port()                    # a free port: a companion's udpin (peer=), or MAVProxy's --out
+    with StandIn("px4") as ap, mavproxy(ap.port, out, state_dir):
+        run_bridge(f"udpout:127.0.0.1:{out}")    # through MAVProxy, as on a vehicle
+
 * ``StandIn(flavour, port=0, flight=None, *, system_id=1, component_id=1, host="127.0.0.1",
   peer=None, params=None, vehicle=None)``: binds ``host:port`` (0: a free port, see ``.port``)
   and answers whoever sent to it last, as MAVProxy's ``udpin`` does; with ``peer=(host, port)``
