@@ -181,6 +181,7 @@ class _GravityBlock:
     def __init__(self, k: int) -> None:
         self.k = k
         self._state = np.zeros(17)
+        kernels()  # numba's import now, not at a live stream's first block
 
     def add(self, s: ImuSample) -> tuple[NDArray, float | None] | None:
         """Add a sample; at a block's end, its mean specific force and mean airspeed."""

@@ -127,6 +127,7 @@ class AttitudeFilter(GravityFusion):
         self._init = Initializer(cfg)
         self._last_gyro = np.zeros(3)
         self._reset_runtime()
+        kernels()  # numba's import now, not at the first update of a live stream (~0.4 s)
 
     def _reset_runtime(self) -> None:
         self.initialized = False

@@ -11,10 +11,12 @@ _KERNELS: ModuleType | None = None
 
 
 def kernels() -> ModuleType:
-    """:mod:`polnav.filter.propagation`, imported on the first call."""
+    """:mod:`polnav.filter.propagation`, imported on the first call (its per-sample kernels
+    loaded then too: :func:`~polnav.filter.propagation.warm_up`)."""
     global _KERNELS
     if _KERNELS is None:
         import polnav.filter.propagation as propagation
 
+        propagation.warm_up()
         _KERNELS = propagation
     return _KERNELS

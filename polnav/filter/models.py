@@ -179,6 +179,7 @@ class VectorModel:
     #: the compiled update's model code and angle indices (:func:`polnav.filter.propagation.ekf_update`)
     code = 0
     which_array = np.zeros(0, dtype=np.int64)
+    which_array.flags.writeable = False  # (read-only like the Euler models': one compiled signature)
 
     __slots__ = ("R", "_H", "_m", "_r", "_rs", "_t", "params", "z")
 

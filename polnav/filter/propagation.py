@@ -48,7 +48,7 @@ from polnav.filter.quaternion import (
     rotate_inverse_s,
 )
 
-__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ekf_update", "gravity_blocks", "ukf_run"]
+__all__ = ["COMPILED_FROM", "DEPENDENCIES", "check_run", "ekf_run", "ekf_update", "gravity_blocks", "ukf_run", "warm_up"]
 
 #: sha256 of the source of the functions below compiled from other modules, in their order
 DEPENDENCIES = "8d1abed976a8ee5f787da48412ac23825d92efd81fb690565d0a7c6e1b6da7fc"
@@ -575,3 +575,16 @@ def gravity_blocks(state, k, t, gyro, acc, speed, ends, means, speeds):
             state[i] = 0.0
         state[15] = state[16] = 0.0
     return m
+
+
+def warm_up() -> None:
+    """Load the kernels of the per-sample path (:func:`ekf_update`, :func:`gravity_blocks`) from
+    numba's cache now (~0.2 s): a live stream's first update must not wait for them."""
+    x = np.zeros(16)
+    x[0] = 1.0
+    which = np.zeros(0, dtype=np.int64)
+    which.flags.writeable = False  # (the models' are read-only)
+    ekf_update(x, np.eye(6), np.zeros(3), 0.0, 1.0, 0, np.array((1.0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1)), which,
+               np.eye(2), np.zeros(7))
+    gravity_blocks(np.zeros(17), 1.0, np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(0),
+                   np.zeros(2, dtype=np.int64), np.zeros((2, 3)), np.zeros(2))
