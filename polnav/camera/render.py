@@ -142,24 +142,29 @@ def render_maps(camera: Camera) -> RenderMaps:
 def _build_maps(camera: Camera) -> RenderMaps:
     inside = np.isfinite(camera.pixel_rays[..., 0])
     index = np.flatnonzero(inside)
-    d = np.take(camera.pixel_rays.reshape(-1, 3), index, axis=0)
-    transfer = camera.lens.stokes_transfer(d) if len(index) else None
-    ax = np.take(camera.pixel_axes.reshape(-1, 3), index, axis=0)
-    ay = np.cross(d, ax)
+    rays = np.take(camera.pixel_rays.reshape(-1, 3), index, axis=0)
+    transfer = camera.lens.stokes_transfer(rays) if len(index) else None
+    fused = camera.is_dofp and transfer is None
     if camera.is_dofp:
         a = camera.layout.angles_rad
-        channel = np.take(camera.layout.channel_index_map(camera.height, camera.width).reshape(-1), index)
-        if transfer is None:
-            c, s = (np.take(f(a), channel)[:, None] for f in (np.cos, np.sin))
-            ax, ay = c * ax + s * ay, c * ay - s * ax
-            analyzers = [(1.0, 0.0)]
-        else:
-            analyzers = [tuple(np.take(f(2 * a).astype(np.float32), channel) for f in (np.cos, np.sin))]
+        row, col = np.divmod(index, camera.width)
+        channel = camera.layout.channel_map[row % 2, col % 2]
+        analyzers = [(1.0, 0.0)] if fused else [tuple(np.take(f(2 * a).astype(np.float32), channel)
+                                                      for f in (np.cos, np.sin))]
     else:
         analyzers = [(float(np.cos(2 * a)), float(np.sin(2 * a))) for a in camera.layout.angles_rad]
+    d, x, y = (np.empty(rays.shape, dtype=np.float32) for _ in range(3))
+    axes = camera.pixel_axes.reshape(-1, 3)
+    for i in range(0, len(index), _CHUNK_PIXELS):  # float64 in cache-sized blocks, rounded once
+        sl = slice(i, i + _CHUNK_PIXELS)
+        ax = np.take(axes, index[sl], axis=0)
+        ay = np.cross(rays[sl], ax)
+        if fused:
+            c, s = (np.take(f(a), channel[sl])[:, None] for f in (np.cos, np.sin))
+            ax, ay = c * ax + s * ay, c * ay - s * ax
+        d[sl], x[sl], y[sl] = rays[sl], ax, ay
     planar = None if transfer is None else np.ascontiguousarray(np.moveaxis(transfer, 0, -1), dtype=np.float32)
-    d, ax, ay = (v.astype(np.float32) for v in (d, ax, ay))  # rounded once, from float64
-    return RenderMaps(inside, d, ax, ay, planar, analyzers)
+    return RenderMaps(inside, d, x, y, planar, analyzers)
 
 
 def camera_to_ned(camera: Camera, scene: Scene) -> NDArray[np.float64]:
