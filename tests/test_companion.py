@@ -27,7 +27,10 @@ from polnav.mavlink.params import required_params
 from polnav.mavlink.standin import StandIn, free_udp_port
 from polnav.sim import simulate_flight
 
-CAMERA_RATE_HZ = 3.0  # a 306x256 frame renders in about 0.1 s here, and the stand-in shares the cores
+#: the camera of the tests: a 612x512 frame renders in about 30 ms here and the compass takes 20 ms
+#: (at 306x256 the compass' lattice loses the polarization horizon within ~1 deg of level)
+CAMERA_SPEC = default_fisheye_spec(612, 512)
+CAMERA_RATE_HZ = 3.0  # the stand-in and the companion share two cores with the rest of the suite
 #: how far (s) from the time its attitude is valid at an autopilot may date a sample: the
 #: attitude's age on arrival less the delay printed, the EKF's half step (a sample stamped at its
 #: exposure would be off by the compass' latency, 0.1 s and more)
@@ -41,7 +44,7 @@ def flight():
 
 @pytest.fixture(scope="module")
 def camera():
-    return Camera(default_fisheye_spec(306, 256))
+    return Camera(CAMERA_SPEC)
 
 
 def stand_in(flavour: str, flight, port: int | None, **params) -> StandIn:
@@ -117,7 +120,7 @@ def report(name: str, ap: StandIn, err: np.ndarray, sigma: np.ndarray, summary: 
 
 
 def test_ardupilot_fuses_every_sample_within_its_sigma(flight, camera):
-    comp, ap, summary = run("ardupilot", flight, camera, 8.0)
+    comp, ap, summary = run("ardupilot", flight, camera, 7.0)
     err, sigma = check_accepted_within_sigma(ap, comp.link.sent["ODOMETRY"])
     check_dated_at_the_attitudes_time(comp, ap)
     assert summary["autopilot"] == {"kind": "ardupilot", "system": 1} and summary["filter"] == "ekf"
@@ -132,7 +135,7 @@ def test_px4_fuses_every_sample_within_its_sigma_dated_by_its_own_timesync(fligh
     """PX4 is asked for its TIMESYNC requests; answered, its Timesync converges (within the run:
     20 exchanges here, 500 on a vehicle) and it dates each sample at its ``time_usec``, the
     attitude's own time (EKF2_EV_DELAY 0, as printed)."""
-    comp, ap, summary = run("px4", flight, camera, 8.0, TIMESYNC_CONVERGENCE=20)
+    comp, ap, summary = run("px4", flight, camera, 7.0, TIMESYNC_CONVERGENCE=20)
     # PX4 starts its EV yaw on the second of two samples within 200 ms (EV_MAX_INTERVAL): the first
     # one is refused by design
     err, sigma = check_accepted_within_sigma(ap, comp.link.sent["ODOMETRY"], {"ev_yaw_not_started": 1})
@@ -188,10 +191,10 @@ def test_a_companion_clock_jump_restarts_the_sync_and_sends_nothing_stale(flight
     jump_ns = 2_000_000_000
 
     def faults(ap: StandIn) -> None:
-        time.sleep(4.5)
+        time.sleep(4.0)
         step[0] = jump_ns
 
-    comp, ap, summary = run("ardupilot", flight, camera, 11.0, faults, clock=lambda: time.monotonic_ns() + step[0])
+    comp, ap, summary = run("ardupilot", flight, camera, 10.0, faults, clock=lambda: time.monotonic_ns() + step[0])
     assert summary["timesync"]["clock jump"] >= 1 and summary["link"]["clock_jumps"] >= 1
     jumps = [t for t, why in comp.restarts if "clock jumped" in why]
     assert len(jumps) == 1 and "time sync restarted" in "\n".join(comp.log)
@@ -209,7 +212,7 @@ def test_a_companion_clock_jump_restarts_the_sync_and_sends_nothing_stale(flight
 
 def test_bad_input_is_survived_and_said(flight, tmp_path, capsys):
     cam = tmp_path / "cam.json"
-    write_camera(default_fisheye_spec(306, 256), cam)
+    write_camera(CAMERA_SPEC, cam)
     port = free_udp_port()
 
     def faults(ap: StandIn) -> None:
@@ -224,7 +227,7 @@ def test_bad_input_is_survived_and_said(flight, tmp_path, capsys):
     with stand_in("px4", flight, port) as ap:
         threading.Thread(target=faults, args=(ap,), daemon=True).start()
         code, summary, err = cli(["companion", "--mavlink", f"udpin:127.0.0.1:{port}", "--camera", str(cam),
-                                  "--camera-rate", str(CAMERA_RATE_HZ), "--duration", "9"], capsys)
+                                  "--camera-rate", str(CAMERA_RATE_HZ), "--duration", "8"], capsys)
     assert code == 0 and summary["counts"]["sent"] > 0 and not summary["interrupted"]
     link = summary["link"]
     assert link["malformed"] > 0 and link["foreign"] > 0 and link["second_autopilot"] > 0 and link["non_finite"] > 0

@@ -12,14 +12,13 @@ import cv2
 import numpy as np
 import pytest
 
-from polnav.camera.presets import default_fisheye_spec
 from polnav.cli import main
 from polnav.companion.runtime import STATE_AGE_MS
 from polnav.io import write_camera
 from polnav.mavlink.params import GPS_INPUT_NOT_FUSED, required_params
 from polnav.mavlink.standin import StandIn, euler_yaw, free_udp_port
 from polnav.sim import simulate_flight
-from test_companion import CAMERA_RATE_HZ, cli
+from test_companion import CAMERA_RATE_HZ, CAMERA_SPEC, cli
 
 #: what the stand-in says of a yaw-only GPS_INPUT, set up as --print-params --send gps-input
 #: says (docs/companion.md, "GPS_INPUT"): ArduPilot's EKF3 takes a GPS yaw only with a 3D fix,
@@ -30,7 +29,7 @@ GPS_INPUT_VERDICT = {"ardupilot": "fix_below_3d", "px4": "no_gps_input_handler"}
 @pytest.fixture(scope="module")
 def camera_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("camera") / "cam.json"
-    write_camera(default_fisheye_spec(306, 256), path)
+    write_camera(CAMERA_SPEC, path)
     return path
 
 
@@ -54,8 +53,9 @@ def test_gps_input_carries_the_heading_and_neither_autopilot_fuses_it(flavour, c
     # slowly), no fix, no position, every ignore flag
     assert (last.fix_type, last.lat, last.lon, last.satellites_visible, last.ignore_flags) == (0, 0, 0, 0, 0xFF)
     assert 1 <= last.yaw <= 36000 and abs(math.remainder(math.radians(last.yaw / 100) - truth, 2 * math.pi)) < 0.05
-    print(f"{flavour}, --send gps-input: {n} sent, 0 accepted, rejected {dict(ap.rejected)}, "
-          f"{len(ap.interval_requests)} interval requests, {len(ap.forbidden)} forbidden")
+    with capsys.disabled():
+        print(f"{flavour}, --send gps-input: {n} sent, 0 accepted, rejected {dict(ap.rejected)}, "
+              f"{len(ap.interval_requests)} interval requests, {len(ap.forbidden)} forbidden")
 
 
 def test_print_params_says_gps_input_is_not_fused(capsys):

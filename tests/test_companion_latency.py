@@ -10,15 +10,15 @@ import numpy as np
 
 import polnav.bench
 from polnav.camera.camera import Camera
-from polnav.camera.presets import default_fisheye_spec
 from polnav.cli import main
 from polnav.companion.latency import YAW_DEG, companion_latency, still_flight, still_sky_frames
 from polnav.compass.exposure import Ephemeris, observe_exposure
 from polnav.geometry import wrap_angle_deg
+from test_companion import CAMERA_SPEC
 
 
 def test_the_still_sky_gives_the_still_heading():
-    cam = Camera(default_fisheye_spec(306, 256))
+    cam = Camera(CAMERA_SPEC)
     flight = still_flight(5.0)
     assert np.ptp(flight.yaw) < 1e-9 and np.abs(flight.euler_at(np.arange(5.0))[:, :2]).max() < 1e-9
     eph = Ephemeris.at(flight.start_time_s, flight.lat_deg, flight.lon_deg, flight.alt_m)
@@ -28,12 +28,12 @@ def test_the_still_sky_gives_the_still_heading():
 
 
 def test_companion_latency_measures_exposure_to_the_wire():
-    r = companion_latency(Camera(default_fisheye_spec(306, 256)), n_frames=20)  # the first ~second's are stale
-    assert r["frames"] == 20 and r["latency_samples"] >= 2 and r["sent"] >= r["latency_samples"]
+    r = companion_latency(Camera(CAMERA_SPEC), n_frames=30)  # the first second's or so are stale
+    assert r["frames"] == 30 and r["latency_samples"] >= 2 and r["sent"] >= r["latency_samples"]
     assert 0.0 < r["latency_p50_ms"] <= r["latency_p99_ms"] < 1000.0
     assert 0.0 < r["cpu_cores"] < 2.0 and 0.0 < r["state_age_p50_ms"] < 50.0
     assert r["standin_accepted"] == r["sent"] and r["standin_rejected"] == {}
-    assert r["imu_samples"] > 200 * 2.5  # 200 Hz over most of the 4 s run
+    assert r["imu_samples"] > 200 * 3.0  # 200 Hz over most of the 5 s run
 
 
 def test_bench_pipeline_prints_its_rows(capsys, monkeypatch):

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from polnav.camera.camera import Camera
-from polnav.camera.presets import default_fisheye_spec
 from polnav.companion import Companion, CompanionOptions
 from polnav.mavlink.standin import StandIn, free_udp_port, mavproxy
 from polnav.sim import simulate_flight
 from test_companion import (
     CAMERA_RATE_HZ,
+    CAMERA_SPEC,
     check_accepted_within_sigma,
     check_dated_at_the_attitudes_time,
     fused_errors,
@@ -55,7 +55,7 @@ def test_through_mavproxy_with_a_link_drop_and_return(tmp_path):
 
     out = free_udp_port()
     comp = Companion(CompanionOptions(mavlink=f"udpout:127.0.0.1:{out}", camera_rate_hz=CAMERA_RATE_HZ),
-                     camera=Camera(default_fisheye_spec(306, 256)))
+                     camera=Camera(CAMERA_SPEC))
     with stand_in("ardupilot", flight, None) as ap, mavproxy(ap.port, out, tmp_path):
         threading.Thread(target=faults, args=(ap,), daemon=True).start()
         bound = threading.Timer(40.0, stop.set)  # should MAVProxy never route

@@ -15,12 +15,11 @@ import pytest
 from rerun.chunk import RrdReader
 
 from polnav.camera.camera import Camera
-from polnav.camera.presets import default_fisheye_spec
 from polnav.companion.latency import still_flight, still_sky_frames, write_recorded_frames
 from polnav.io import write_camera
 from polnav.mavlink.standin import free_udp_port
 from polnav.recording import TIMELINE
-from test_companion import check_accepted_within_sigma, cli, report, stand_in
+from test_companion import CAMERA_SPEC, check_accepted_within_sigma, cli, report, stand_in
 
 RATE_HZ = 5.0
 N_FRAMES = 30  # 6 s of frames in a 7 s run
@@ -34,13 +33,13 @@ def flight():
 @pytest.fixture(scope="module")
 def camera_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("camera") / "cam.json"
-    write_camera(default_fisheye_spec(306, 256), path)
+    write_camera(CAMERA_SPEC, path)
     return path
 
 
 @pytest.fixture(scope="module")
 def shots(flight):
-    return still_sky_frames(Camera(default_fisheye_spec(306, 256)), flight)
+    return still_sky_frames(Camera(CAMERA_SPEC), flight)
 
 
 def _rrd_rows(path) -> Counter:
@@ -65,7 +64,8 @@ def test_recorded_frames_are_fused_and_recorded_live(flight, camera_file, shots,
     assert code == 0, err
     assert summary["counts"]["frames"] == N_FRAMES and "frame source ended" in err  # every frame played, then the end
     err_, sigma = check_accepted_within_sigma(ap, summary["sent"]["ODOMETRY"], min_fused=15)
-    report("ardupilot, frames:DIR and --rerun", ap, err_, sigma, summary)
+    with capsys.disabled():
+        report("ardupilot, frames:DIR and --rerun", ap, err_, sigma, summary)
     rows = _rrd_rows(rrd)
     sent = summary["counts"]["sent"]
     # every attitude sent, with its sigma band; the patterns of the exposures once synced; the
@@ -78,7 +78,8 @@ def test_recorded_frames_are_fused_and_recorded_live(flight, camera_file, shots,
 
 def test_a_video_file_through_the_ukf_is_fused_within_its_sigma(flight, camera_file, shots, tmp_path, capsys):
     video = tmp_path / "sky.avi"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), RATE_HZ, (306, 256), isColor=False)
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), RATE_HZ, (CAMERA_SPEC.width, CAMERA_SPEC.height),
+                             isColor=False)
     assert writer.isOpened(), "no FFV1 encoder in this OpenCV"
     for k in range(N_FRAMES):
         writer.write(shots[k % len(shots)])
@@ -90,5 +91,6 @@ def test_a_video_file_through_the_ukf_is_fused_within_its_sigma(flight, camera_f
     assert code == 0, err
     assert summary["filter"] == "ukf" and summary["counts"]["frames"] == N_FRAMES and "frame source ended" in err
     err_, sigma = check_accepted_within_sigma(ap, summary["sent"]["ODOMETRY"], min_fused=15)
-    report("ardupilot, video: and --filter ukf", ap, err_, sigma, summary)
+    with capsys.disabled():
+        report("ardupilot, video: and --filter ukf", ap, err_, sigma, summary)
     assert np.degrees(np.median(sigma)) < 2.0  # the UKF's heading as tight as the EKF's

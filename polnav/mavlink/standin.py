@@ -60,7 +60,6 @@ gates).
 from __future__ import annotations
 
 import math
-import os
 import select
 import shutil
 import socket
@@ -542,9 +541,10 @@ class StandIn:
     def send_foreign(self) -> None:
         """Foreign and malformed traffic, once: garbage bytes, a MAVLink 1 HEARTBEAT from a GCS
         (sysid 255), an ATTITUDE with a broken CRC, an ATTITUDE from another vehicle (sysid 42),
-        a truncated frame."""
+        a truncated frame. The garbage holds no MAVLink start byte (0xFD, 0xFE), so that it cannot
+        swallow the messages after it: each kind reaches the peer every time."""
         out = _Out(self)
-        out.write(os.urandom(40))
+        out.write(b"this is not MAVLink, " + bytes(range(0x21, 0x7F))[:40])
         out.write(mav1.MAVLink_heartbeat_message(mav1.MAV_TYPE_GCS, mav1.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
                   .pack(mav1.MAVLink(None, 255, 190)))
         att = mav2.MAVLink_attitude_message(0, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0).pack(mav2.MAVLink(None, self.system_id, 1))
