@@ -4,9 +4,9 @@ A :class:`FrameSource` is an iterator of ``(t_exposure, frames)``: the exposure 
 on the companion's monotonic clock (the clock the link stamps the autopilot's IMU on, through
 the time sync; ``time.monotonic()`` unless the link is given another) and the exposure's raw
 frames as the camera file describes them (one DoFP mosaic, or one image per polarizer angle, at
-the camera's size and bit depth). It paces itself (a real
-camera blocks until its next frame) and ends when :meth:`FrameSource.close` is called or it has
-no more frames. :func:`open_source` makes one from the command line's ``--source``:
+the camera's size and bit depth). It paces itself (a real camera blocks until its next frame)
+and ends when :meth:`FrameSource.close` is called or it has no more frames. :func:`open_source`
+makes one from the command line's ``--source``:
 
 * ``sim``: the sky rendered (Rayleigh, sensor noise) at the autopilot's UTC and reported
   position along the attitude the autopilot reports (:class:`SimSource`): the
