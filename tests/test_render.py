@@ -224,3 +224,4 @@ def test_render_maps_are_computed_once_per_camera_and_cover_the_field_of_view():
     for a, b in ((maps.d, maps.x), (maps.d, maps.y), (maps.x, maps.y)):
         assert np.abs(np.sum(a * b, -1)).max() < 1e-6
     assert np.abs(np.linalg.norm(maps.x, axis=-1) - 1).max() < 1e-6
+    assert not (maps.d.flags.writeable or maps.x.flags.writeable or maps.inside.flags.writeable)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from polnav.camera._arrays import readonly
 from polnav.camera.camera import Camera
 from polnav.camera.polarizer import principal_transmittances
 from polnav.camera.sensor import thesis_gaussian_noise, thesis_speckle_noise
@@ -30,10 +31,10 @@ __all__ = [
     "AUTO_EXPOSURE_FILL",
     "AUTO_EXPOSURE_MAX_GAIN",
     "NoiseSpec",
+    "RenderMaps",
     "RenderedFrames",
     "Scene",
     "auto_exposure",
-    "RenderMaps",
     "camera_to_ned",
     "render_frames",
     "render_intensities",
@@ -113,7 +114,7 @@ class RenderMaps:
     ``transfer`` the lens' :meth:`~polnav.camera.lens.LensModel.stokes_transfer` as planar
     float32 ``(3, 3, n)`` (None: identity); ``analyzers`` one ``(cos 2a, sin 2a)`` per image,
     ``a`` each pixel's polarizer angle in that frame (numbers, or ``(n,)`` float32 for a DoFP
-    mosaic behind a mirror)."""
+    mosaic behind a mirror). The arrays are read-only."""
 
     inside: NDArray[np.bool_]
     d: NDArray[np.float32]
@@ -149,7 +150,7 @@ def _build_maps(camera: Camera) -> RenderMaps:
         a = camera.layout.angles_rad
         row, col = np.divmod(index, camera.width)
         channel = camera.layout.channel_map[row % 2, col % 2]
-        analyzers = [(1.0, 0.0)] if fused else [tuple(np.take(f(2 * a).astype(np.float32), channel)
+        analyzers = [(1.0, 0.0)] if fused else [tuple(readonly(np.take(f(2 * a).astype(np.float32), channel))
                                                       for f in (np.cos, np.sin))]
     else:
         analyzers = [(float(np.cos(2 * a)), float(np.sin(2 * a))) for a in camera.layout.angles_rad]
@@ -163,8 +164,8 @@ def _build_maps(camera: Camera) -> RenderMaps:
             c, s = (np.take(f(a), channel[sl])[:, None] for f in (np.cos, np.sin))
             ax, ay = c * ax + s * ay, c * ay - s * ax
         d[sl], x[sl], y[sl] = rays[sl], ax, ay
-    planar = None if transfer is None else np.ascontiguousarray(np.moveaxis(transfer, 0, -1), dtype=np.float32)
-    return RenderMaps(inside, d, x, y, planar, analyzers)
+    planar = None if transfer is None else readonly(np.ascontiguousarray(np.moveaxis(transfer, 0, -1), np.float32))
+    return RenderMaps(readonly(inside), readonly(d), readonly(x), readonly(y), planar, analyzers)
 
 
 def camera_to_ned(camera: Camera, scene: Scene) -> NDArray[np.float64]:
