@@ -93,21 +93,22 @@ class StokesImage:
         rows, cols, n = self.var_pattern.shape
         # the mosaic cell (v % rows, u % cols); rows and cols are 1 or 2, for which & is % (faster)
         cell = (self.v.astype(np.intp) & (rows - 1)) * cols + (self.u.astype(np.intp) & (cols - 1))
-        sig2 = self.sigma_dn**2
-        if self.transfer_inv is None:  # per mosaic cell sum_k pattern_k (M1k^2, M2k^2, M1k M2k), then scaled
+        if self.transfer_inv is None:  # per mosaic cell sum_k pattern_k (M1k^2, M2k^2, M1k M2k); sigma^2 later
             table = self.var_pattern.reshape(rows * cols, n) @ np.stack([M[1] * M[1], M[2] * M[2], M[1] * M[2]], -1)
-            c11, c22, c12 = (sig2 * np.take(table[:, i], cell) for i in range(3))
+            c11, c22, c12 = (np.take(table[:, i], cell) for i in range(3))
+            scale = self.sigma_dn
         else:  # Cov = (T^-1 M) diag(var) (T^-1 M)^T, rows 1 and 2
-            var = sig2[..., None] * self.var_pattern.reshape(rows * cols, n)[cell]
+            var = self.sigma_dn[..., None] ** 2 * self.var_pattern.reshape(rows * cols, n)[cell]
             G = self.transfer_inv[..., 1:, :] @ M
             c11 = np.einsum("...k,...k->...", G[..., 0, :] ** 2, var)
             c22 = np.einsum("...k,...k->...", G[..., 1, :] ** 2, var)
             c12 = np.einsum("...k,...k->...", G[..., 0, :] * G[..., 1, :], var)
+            scale = 1.0
         s1, s2 = self.stokes[..., 1], self.stokes[..., 2]
         P2 = s1 * s1 + s2 * s2
         with np.errstate(divide="ignore", invalid="ignore"):
-            # sin 2a = S2/P, cos 2a = S1/P
-            return np.sqrt((c11 * s2 * s2 - 2.0 * c12 * s1 * s2 + c22 * s1 * s1) / P2) / (2.0 * np.sqrt(P2))
+            # sin 2a = S2/P, cos 2a = S1/P: sqrt(g / P^2) / (2 P) with g the numerator
+            return scale * np.sqrt(c11 * s2 * s2 - 2.0 * c12 * s1 * s2 + c22 * s1 * s1) / (2.0 * P2)
 
     @property
     def interpolated(self) -> bool:
@@ -301,6 +302,7 @@ def _dofp_lattice(camera: Camera, raw: NDArray, step: int) -> tuple[NDArray, NDA
     M = _stokes_estimator(tuple(layout.angles_rad.tolist()), sensor.extinction_ratio)
     black = float(sensor.black_level)
     stokes, mean, top = np.empty((hs, ws, 3)), np.empty((hs, ws)), np.empty((hs, ws), raw.dtype)
+    saturates = raw.max() >= sensor.max_dn  # else no sample is next to a saturated pixel (a fast pass)
     n = 1 + step % 2  # sub-lattices per axis
     for pv in range(n):
         for pu in range(n):
@@ -321,11 +323,12 @@ def _dofp_lattice(camera: Camera, raw: NDArray, step: int) -> tuple[NDArray, NDA
                 terms = [c * x for c, x in zip(coef[j], roles) if abs(c) > 1e-12 * np.abs(coef[j]).max()]
                 stokes[part + (j,)] = sum(terms[1:], terms[0])
             mean[part] = (roles[0] + roles[1] + roles[2] + roles[3]) * 0.25
-            t = top[part]
-            np.maximum(at(-1, -1), at(-1, 0), out=t)
-            for dv, du in ((-1, 1), (0, -1), (0, 0), (0, 1), (1, -1), (1, 0), (1, 1)):
-                np.maximum(t, at(dv, du), out=t)
-    return stokes, mean, sensor.saturated(top)
+            if saturates:  # the nine neighbours' largest value
+                t = top[part]
+                np.maximum(at(-1, -1), at(-1, 0), out=t)
+                for dv, du in ((-1, 1), (0, -1), (0, 0), (0, 1), (1, -1), (1, 0), (1, 1)):
+                    np.maximum(t, at(dv, du), out=t)
+    return stokes, mean, sensor.saturated(top) if saturates else np.zeros((hs, ws), bool)
 
 
 def stokes_lattice(camera: Camera, frames: list[NDArray], step: int, calibrate: bool = True) -> StokesImage:

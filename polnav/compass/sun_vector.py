@@ -161,12 +161,12 @@ def _residuals(E: NDArray, F: NDArray, s: NDArray) -> tuple[NDArray, NDArray, ND
         return np.nan_to_num(np.arctan(a / b), copy=False), a, b  # a = b = 0: atan2's 0
 
 
-def _jacobian(D: NDArray, s: NDArray, a: NDArray, b: NDArray) -> tuple[NDArray, NDArray]:
-    """``J = d delta / d x`` (2, n) on the tangent basis ``T`` (2, 3) of ``s``, and ``T``. As
-    ``(d, E, F)`` is orthonormal, ``d delta / d s = (b E - a F) / (a^2 + b^2) = (s x d) / (a^2 + b^2)``,
-    so ``J_k = ((t_k x s) . d) / (a^2 + b^2)`` with ``t1 x s = -t2``, ``t2 x s = t1``."""
-    T = tangent_basis(s).T
-    return (np.array([-T[1], T[0]]) @ D) / (a * a + b * b), T
+def _jacobian(D: NDArray, s: NDArray, T: NDArray, a: NDArray, b: NDArray) -> NDArray:
+    """``J = d delta / d x`` (2, n) for ``s`` moved to ``unit(s + x @ T)``, ``T`` (2, 3) a basis
+    near the tangent plane of ``s`` (the start's: the steps are small). As ``(d, E, F)`` is
+    orthonormal, ``d delta / d s = (b E - a F) / (a^2 + b^2) = (s x d) / (a^2 + b^2)``, which lies
+    in the tangent plane, so ``J_k = ((t_k x s) . d) / (a^2 + b^2)``."""
+    return (_cross(T.T, s[:, None]).T @ D) / (a * a + b * b)
 
 
 def _tukey(u: NDArray, c: float = TUKEY_C) -> NDArray:
@@ -192,12 +192,13 @@ def _smallest_eigvec(E: NDArray, w: NDArray) -> tuple[NDArray, NDArray]:
 
 def _gauss_newton(D, E, F, s, weight_fn, n_iter, tol):
     """Gauss-Newton on the tangent plane minimizing ``sum w_i delta_i^2``, ``w = weight_fn(delta)``
-    at each step (normal equations ``J W J^T x = -J W delta``, accumulated by matrix products);
-    stops when the step is below ``tol`` (not taken). Returns ``s``, the number of steps solved
-    and ``(delta, b, J, T)`` at ``s``."""
+    at each step (normal equations ``J W J^T x = -J W delta``, accumulated by matrix products),
+    the steps ``x`` on the start's tangent basis ``T`` (2, 3); stops when the step is below ``tol``
+    (not taken). Returns ``s``, the number of steps solved and ``(delta, b, J, T)`` at ``s``."""
+    T = tangent_basis(s).T
     for done in range(n_iter + 1):
         delta, a, b = _residuals(E, F, s)
-        J, T = _jacobian(D, s, a, b)
+        J = _jacobian(D, s, T, a, b)
         if done == n_iter:
             break
         Jw = J * weight_fn(delta)
@@ -276,8 +277,11 @@ def estimate_sun_vector(
         base = _independent_stride(img)
         h, w = img.valid.shape
         k = sample_step(h, w, base, max_pixels)
-        rows, cols = np.nonzero(img.valid[::k, ::k])
-        sub, area = img.take(k * (rows * w + cols)), (k / base) ** 2
+        cand = np.flatnonzero(img.valid[::k, ::k])  # faster than np.nonzero
+        if k > 1:  # back to the grid's flat index
+            rows, cols = np.divmod(cand, -(-w // k))
+            cand = k * (rows * w + cols)
+        sub, area = img.take(cand), (k / base) ** 2
     else:
         flat = img.independent_samples()
         cand = np.flatnonzero(flat.valid.reshape(-1))
@@ -290,10 +294,10 @@ def estimate_sun_vector(
     if valid.sum() < min_pixels:
         return _no_fix(f"too few pixels: {n_valid} valid samples (inside the field of view, not saturated, "
                        f"not dark), need {min_pixels}", SunFixQuality(n_valid=n_valid))
+    p2 = stokes[:, 1] ** 2 + stokes[:, 2] ** 2
     with np.errstate(invalid="ignore", divide="ignore"):
-        dop = sub.dop
         sig_all = sub.aop_sigma()
-    usable = (valid & (dop >= min_dop) & np.isfinite(sig_all) & (sig_all > 0)
+    usable = (valid & (p2 >= (min_dop * stokes[:, 0]) ** 2) & np.isfinite(sig_all) & (sig_all > 0)  # DoP >= min_dop
               & (sig_all <= np.deg2rad(max_aop_sigma_deg)))
     n_usable = int(round(usable.sum() * area))
     q = SunFixQuality(n_valid=n_valid, n_usable=n_usable)
@@ -354,7 +358,7 @@ def estimate_sun_vector(
     n_in = int(inl.sum())
     Wi = inl * isig2
     H = (J * Wi) @ J.T
-    Bt = T.T
+    Bt = T.T - np.outer(s, s @ T.T)  # the steps' basis on the tangent plane of s: cov = B H^-1 B^T in any basis
     _, vals = _smallest_eigvec(E, Wi / np.maximum(b * b, _B2_FLOOR))
     ratio = float(vals[0] / vals[1]) if vals[1] > 0 else float("inf")
     try:
@@ -363,10 +367,10 @@ def estimate_sun_vector(
         cov2 = np.full((2, 2), np.inf)
     cov = Bt @ cov2 @ Bt.T
     cov = 0.5 * (cov + cov.T)
-    sigma_deg = float(np.rad2deg(np.sqrt(np.max(np.linalg.eigvalsh(cov2))))) if np.all(np.isfinite(cov2)) else float("inf")
+    sigma_deg = float(np.rad2deg(np.sqrt(np.max(np.linalg.eigvalsh(cov))))) if np.all(np.isfinite(cov)) else float("inf")
     q = SunFixQuality(
         n_valid=n_valid, n_usable=n_usable, n_used=n, n_inliers=n_in,
-        mean_dop=float(dop[idx].mean()),
+        mean_dop=float(np.mean(np.sqrt(p2[idx]) / stokes[idx, 0])),
         residual_rms=float(np.sqrt(np.mean(z[inl] ** 2))) if n_in else float("nan"),
         noise_scale=noise_scale,
         outlier_fraction=1.0 - n_in / n,
