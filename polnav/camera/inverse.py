@@ -275,7 +275,10 @@ def _lattice_maps(camera: Camera, step: int) -> _LatticeMaps:
                     if du or dv:
                         nb = lens.rays_at(np.clip(u + du, 0, camera.width - 1), np.clip(v + dv, 0, camera.height - 1))
                         inside &= np.isfinite(nb[..., 0])
-        transfer = camera.sample_transfer_inverse(False)
+        # a mirror's Stokes-transfer inverse (a lens has none: asked of one ray, as the camera's
+        # full-frame maps would cost a full-frame ray map)
+        has_transfer = lens.stokes_transfer_inverse(np.array([[0.0, 0.0, 1.0]])) is not None
+        transfer = camera.sample_transfer_inverse(False) if has_transfer else None
         if transfer is not None:  # a planar (3, 3, h', w') copy of the lattice's matrices
             T = np.moveaxis(np.ascontiguousarray(np.moveaxis(transfer[0][::step, ::step], (-2, -1), (0, 1))), (0, 1),
                             (-2, -1))
