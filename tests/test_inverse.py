@@ -92,6 +92,17 @@ def test_the_lattice_maps_are_cached_and_read_only():
         assert not x.flags.writeable
 
 
+def test_a_lens_lattice_computes_no_full_frame_map():
+    """A lens has no Stokes transfer: the camera's full-frame ray maps (120 MB each at
+    2448x2048) are never made for a lattice."""
+    cam = Camera(default_fisheye_spec(612, 512))
+    frames = render_frames(cam, SCENE, NoiseSpec("none")).frames
+    for name in ("pixel_rays", "pixel_axes"):  # whatever the renderer made
+        cam.__dict__.pop(name, None)
+    stokes_lattice(cam, frames, 3)
+    assert not {"pixel_rays", "pixel_axes", "_tinv_pixel", "_sinv_pixel"} & set(cam.__dict__)
+
+
 def test_lattice_input_errors():
     cam, frames = shot("fisheye 8 bit")
     for step in (0, -3, 1.5, True, "3"):
