@@ -149,13 +149,14 @@ def bench_compass(repeat: int, n_frames: int = 5) -> Rows:
     8 bit, sensor noise, clear Rayleigh sky, the true roll/pitch given): the latency of one
     exposure through the whole compass (Stokes, horizon, sun vector, heading) and the heading
     error; then the compass core (Stokes image to sun vector and covariance) at 612x512 and
-    2448x2048."""
+    2448x2048, and the raw frame to the sun vector on one core (the estimator's samples only, the
+    Stokes stage included: :func:`~polnav.camera.inverse.stokes_lattice`)."""
     from polnav.camera.camera import Camera
-    from polnav.camera.inverse import stokes_image
+    from polnav.camera.inverse import stokes_image, stokes_lattice
     from polnav.camera.presets import default_fisheye_spec
     from polnav.camera.render import NoiseSpec, Scene, render_frames
     from polnav.compass.exposure import Ephemeris, observe_exposure
-    from polnav.compass.sun_vector import estimate_sun_vector
+    from polnav.compass.sun_vector import estimate_sun_vector, sample_step
     from polnav.geometry import euler_zyx_to_matrix, wrap_angle_deg
     from polnav.sky.rayleigh import RayleighSky
 
@@ -179,9 +180,14 @@ def bench_compass(repeat: int, n_frames: int = 5) -> Rows:
         cam = Camera(default_fisheye_spec(w, h))
         t, lat, lon, r, p, y = compass_cases(1, 3)[0]
         scene = Scene(RayleighSky(), Ephemeris.at(t, lat, lon).sun_ned, euler_zyx_to_matrix(r, p, y))
-        img = stokes_image(cam, render_frames(cam, scene, NoiseSpec("sensor"), rng=0).frames, "interpolate")
+        frames = render_frames(cam, scene, NoiseSpec("sensor"), rng=0).frames
+        img = stokes_image(cam, frames, "interpolate")
         s = best_time(lambda img=img: estimate_sun_vector(img), repeat)
         yield f"compass core {w}x{h}: Stokes image -> sun vector + covariance", f"{s * 1e3:.0f} ms"
+        step = sample_step(h, w, 3)  # the estimator's candidates, as observe_exposure reads them
+        with one_core():
+            s = best_time(lambda frames=frames: estimate_sun_vector(stokes_lattice(cam, frames, step)), repeat)
+        yield f"compass {w}x{h}: raw frame -> Stokes -> sun vector + covariance, one core", f"{s * 1e3:.1f} ms"
 
 
 # -- the attitude filter's speed ---------------------------------------------------------------
