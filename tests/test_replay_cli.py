@@ -39,7 +39,7 @@ def logs(tmp_path_factory):
 @pytest.fixture(scope="module")
 def small_camera(tmp_path_factory):
     path = tmp_path_factory.mktemp("cam") / "cam.json"
-    write_camera(default_fisheye_spec(306, 256), path)
+    write_camera(default_fisheye_spec(612, 512), path)  # at 306x256 the compass loses the horizon (its lattice)
     return path
 
 
