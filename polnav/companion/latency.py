@@ -60,11 +60,21 @@ def write_recorded_frames(folder: str | Path, shots: list[np.ndarray], n_frames:
 
 
 def _serve(flavour: str, port: int, duration_s: float, out: Any) -> None:
-    """The stand-in in its own process, sending to ``port`` for ``duration_s``; its summary to ``out``."""
+    """The stand-in in its own process, sending to ``port`` for ``duration_s``: ``"ready"`` to
+    ``out`` once it runs, its summary at the end."""
     params = {p.name: p.value for p in required_params(flavour, attitude_age_ms=STATE_AGE_MS, send="odometry")}
     with StandIn(flavour, flight=still_flight(duration_s + 5.0), peer=("127.0.0.1", port), params=params) as ap:
+        out.put("ready")
         time.sleep(duration_s)
         out.put(ap.summary())
+
+
+def _get(out: Any, timeout_s: float) -> Any:
+    """What the stand-in's process put on ``out`` next."""
+    try:
+        return out.get(timeout=timeout_s)
+    except queue.Empty:
+        raise PolnavError("the autopilot stand-in's process did not answer") from None
 
 
 def companion_latency(camera: Camera, n_frames: int = 100, imu_hz: float = 200.0, camera_hz: float = 10.0,
@@ -86,13 +96,11 @@ def companion_latency(camera: Camera, n_frames: int = 100, imu_hz: float = 200.0
         try:
             comp = Companion(CompanionOptions(mavlink=f"udpin:127.0.0.1:{port}", source=f"frames:{d}",
                                               imu_rate_hz=imu_hz, duration_s=run_s), camera=camera, out=quiet)
+            _get(out, 60.0)  # the frames start with the run: not before the autopilot is there
             cpu0, wall0 = time.process_time(), time.perf_counter()
             summary = comp.run()
             cpu = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
-            try:
-                ap = out.get(timeout=30.0)
-            except queue.Empty:
-                raise PolnavError("the autopilot stand-in's process gave no summary") from None
+            ap = _get(out, 30.0)
         finally:
             server.join(10.0)
             if server.is_alive():
