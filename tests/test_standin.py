@@ -1,7 +1,8 @@
-"""The autopilot stand-in itself (polnav.mavlink.standin): a scripted pymavlink client on localhost UDP
-requests streams and gets them acknowledged and at the requested rates, round-trips TIMESYNC,
-and sees its ODOMETRY counted accepted or rejected for the reasons the autopilots' source gives;
-the same through MAVProxy, with a link drop in the middle."""
+"""The autopilot stand-in itself (polnav.mavlink.standin): a scripted pymavlink client on localhost
+UDP requests streams and gets them acknowledged and at the requested rates, round-trips TIMESYNC
+(and answers PX4's own, whose Timesync then dates ODOMETRY at its time_usec), and sees its
+ODOMETRY counted accepted or rejected for the reasons the autopilots' source gives; the same
+through MAVProxy, with a link drop in the middle."""
 
 from __future__ import annotations
 
