@@ -72,7 +72,8 @@ def test_recorded_frames_are_fused_and_recorded_live(flight, camera_file, shots,
     # link's health once a second; the status changes
     assert rows["/world/polnav/body"] == rows["/series/yaw_deg/polnav"] == rows["/series/yaw_deg/polnav_sigma"] == sent
     assert 10 <= rows["/images/aop_dop"] == rows["/images/dop"] <= summary["compass"]["done"]
-    assert rows["/world/polnav/body/sun"] == rows["/images/aop_dop"] >= rows["/world/sun"] >= 10  # sun seen, sun known
+    # the sun as seen (an exposure may give none) and as the ephemeris has it (none before a position)
+    assert rows["/images/aop_dop"] >= rows["/world/polnav/body/sun"] >= 10 and rows["/world/sun"] >= 10
     assert 4 <= rows["/series/link"] <= 8 and rows["/events"] >= 2
 
 
