@@ -75,9 +75,14 @@ def _stages(path: str | Path) -> tuple[list, list, dict[str, Callable]]:
         stokes = lambda k: inverse.stokes_lattice(cam, [raws[k]], step)  # noqa: E731
     else:  # the code before the lattice
         stokes = lambda k: inverse.stokes_image(cam, [raws[k]], "interpolate")  # noqa: E731
-    images = {}
-    fns = {"stokes": stokes,
-           "estimator": lambda k: sun_vector.estimate_sun_vector(images.setdefault(k, stokes(k))),
+    images = {}  # each frame's Stokes stage, made once for the estimator's timing
+
+    def estimator(k: int):
+        if k not in images:
+            images[k] = stokes(k)
+        return sun_vector.estimate_sun_vector(images[k])
+
+    fns = {"stokes": stokes, "estimator": estimator,
            "raw_to_sun": lambda k: sun_vector.estimate_sun_vector(stokes(k)),
            "observe": lambda k: observe_exposure(cam, [raws[k]], ephemeris=ephs[k]),
            "observe_tilt": lambda k: observe_exposure(cam, [raws[k]], ephemeris=ephs[k], roll_pitch_rad=cases[k][3:5],
