@@ -35,7 +35,9 @@ Method:
    into the AoP, nor clouds that pass as inliers. Bilinear demosaicing removes most of that
    bias; its neighbouring samples share raw pixels, so the estimator keeps only independent
    ones (:meth:`~polnav.camera.inverse.StokesImage.independent_samples`, every third row and
-   column). Use ``method="interpolate"`` for DoFP frames (docs/compass.md has the figures).
+   column). Use ``method="interpolate"`` for DoFP frames (docs/compass.md has the figures), or,
+   the same fix without a pass over the frame, the lattice of the candidates alone:
+   ``stokes_lattice(camera, frames, sample_step(H, W, 3))`` (what ``observe_exposure`` does).
 
 The eigenvector is sign-free: sun and anti-sun give the same E-vectors. Without a prior the
 returned vector is the one with a positive dot product with the mean view direction of the
