@@ -79,3 +79,17 @@ def test_without_a_horizon_or_a_given_tilt_there_is_no_heading_and_a_given_tilt_
     assert abs(err) < 4 * sharp.heading.sigma_rad
     with pytest.raises(PolnavError, match="go together"):
         observe_exposure(cam, frames, ephemeris=eph, roll_pitch_rad=tilt)
+
+
+def test_a_small_level_camera_keeps_its_horizon():
+    """Level, the default fisheye's ground is a ring 2.5 deg wide at its rim: a 306x256 frame's
+    lattice of every third sample misses it, so the horizon reads a finer one (HORIZON_SAMPLES)."""
+    cam = Camera(default_fisheye_spec(306, 256))
+    for k, (roll, pitch) in enumerate(((0.0, 0.0), (0.5, -0.8), (-1.0, 0.3))):
+        eph = Ephemeris.at("2012-07-05T09:00:00Z", 46.8, 4.4 + 10 * k)
+        R_nb = euler_zyx_to_matrix(*np.deg2rad([roll, pitch, 70.0 * k]))
+        frames = render_frames(cam, Scene(RayleighSky(), eph.sun_ned, R_nb), NoiseSpec("sensor"), rng=k).frames
+        fix = observe_exposure(cam, frames, ephemeris=eph)
+        assert fix.horizon.valid and fix.heading.valid, fix.reason
+        e = np.rad2deg([fix.horizon.roll_rad, fix.horizon.pitch_rad]) - [roll, pitch]
+        assert np.all(np.abs(e) < 1.0)

@@ -25,7 +25,13 @@ from polnav.errors import PolnavError
 from polnav.observations import HeadingObservation, Observation, RollPitchObservation, SunObservation
 from polnav.sun import solar_position
 
-__all__ = ["CompassFix", "Ephemeris", "observe_exposure"]
+__all__ = ["HORIZON_SAMPLES", "CompassFix", "Ephemeris", "observe_exposure"]
+
+#: The polarization horizon reads a lattice of at least about this many samples: the sun
+#: estimator's own when it has as many (from 612x512 up), else a finer one. A level camera's
+#: ground lies in a thin ring at the rim of the default 185 deg fisheye, a few samples of a
+#: coarse lattice (a 306x256 frame's every third sample misses it; docs/compass.md).
+HORIZON_SAMPLES = 30_000
 
 
 @dataclass(frozen=True)
@@ -150,9 +156,12 @@ def observe_exposure(camera: Camera, frames: list[np.ndarray], *, ephemeris: Eph
                   f"(below {NIGHT_ELEVATION_DEG:g})")
         return CompassFix(None, None, None, None, ephemeris, R, reason)
     # interpolated DoFP channels (a superpixel's four analyzers look along four rays), at the
-    # estimator's candidates only; the horizon reads the same lattice (docs/compass.md)
-    img = stokes_lattice(camera, frames, sample_step(camera.height, camera.width, 3 if camera.is_dofp else 1))
-    horizon = estimate_roll_pitch(img, R)
+    # estimator's candidates only; the horizon reads the same lattice when it is fine enough
+    # (docs/compass.md)
+    step = sample_step(camera.height, camera.width, 3 if camera.is_dofp else 1)
+    img = stokes_lattice(camera, frames, step)
+    horizon_step = min(step, max(1, int(np.sqrt(camera.height * camera.width / HORIZON_SAMPLES))))
+    horizon = estimate_roll_pitch(img if horizon_step == step else stokes_lattice(camera, frames, horizon_step), R)
     if roll_pitch_rad is None and horizon.valid:
         tilt = RollPitchObservation(t=0.0, roll_pitch_rad=[horizon.roll_rad, horizon.pitch_rad], cov_rad2=horizon.cov)
     elif roll_pitch_rad is None:
