@@ -56,7 +56,8 @@ def main(argv: list[str] | None = None) -> None:
     for s, v in res.items():
         a = np.array(v)
         grid = "full frame" if s == 1 else f"lattice, step {s}"
-        print(f"  {grid:16s} |roll|, |pitch| median {np.nanmedian(a[:, :2]):.3f} p90 {np.nanpercentile(a[:, :2], 90):.3f} "
+        err = a[:, :2]
+        print(f"  {grid:16s} |roll|, |pitch| median {np.nanmedian(err):.3f} p90 {np.nanpercentile(err, 90):.3f} "
               f"deg, max Mahalanobis^2 {np.nanmax(a[:, 2]):.2f}, valid {np.isfinite(a[:, 0]).sum()}, "
               f"{np.median(a[:, 3]) * 1e3:.1f} ms")
 

@@ -102,7 +102,8 @@ def test_a_lattice_of_the_candidates_gives_the_fix_of_the_full_image(max_pixels)
         fast = estimate_sun_vector(stokes_lattice(CAM, frames, step), max_pixels=max_pixels)
         assert full.valid and fast.valid
         assert np.linalg.norm(fast.sun_camera - full.sun_camera) < 1e-6
-        np.testing.assert_allclose(fast.cov_camera, full.cov_camera, rtol=1e-6, atol=1e-6 * np.abs(full.cov_camera).max())
+        scale = np.abs(full.cov_camera).max()
+        np.testing.assert_allclose(fast.cov_camera, full.cov_camera, rtol=1e-6, atol=1e-6 * scale)
         q, r = fast.quality, full.quality
         assert (q.n_used, q.n_inliers) == (r.n_used, r.n_inliers)
         area = (step // 3) ** 2

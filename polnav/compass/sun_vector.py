@@ -369,7 +369,8 @@ def estimate_sun_vector(
         cov2 = np.full((2, 2), np.inf)
     cov = Bt @ cov2 @ Bt.T
     cov = 0.5 * (cov + cov.T)
-    sigma_deg = float(np.rad2deg(np.sqrt(np.max(np.linalg.eigvalsh(cov))))) if np.all(np.isfinite(cov)) else float("inf")
+    finite = np.all(np.isfinite(cov))
+    sigma_deg = float(np.rad2deg(np.sqrt(np.max(np.linalg.eigvalsh(cov))))) if finite else float("inf")
     q = SunFixQuality(
         n_valid=n_valid, n_usable=n_usable, n_used=n, n_inliers=n_in,
         mean_dop=float(np.mean(np.sqrt(p2[idx]) / stokes[idx, 0])),
