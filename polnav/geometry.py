@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from polnav.errors import PolnavError
 
-__all__ = ["R_BODY_CAMERA_UP", "STANDARD_GRAVITY_M_S2", "check_rotation", "direction_ned", "euler_zyx_from_quat", "euler_zyx_to_matrix", "matrix_to_euler_zyx", "quat_from_euler_zyx", "rotate_about_axis", "tangent_basis", "unit", "wrap_angle", "wrap_angle_deg", "wrap_axial", "zenith_azimuth_ned"]
+__all__ = ["R_BODY_CAMERA_UP", "STANDARD_GRAVITY_M_S2", "check_rotation", "direction_ned", "euler_zyx_from_quat", "euler_zyx_rate_matrix", "euler_zyx_to_matrix", "matrix_to_euler_zyx", "quat_from_euler_zyx", "rotate_about_axis", "tangent_basis", "unit", "wrap_angle", "wrap_angle_deg", "wrap_axial", "zenith_azimuth_ned"]
 
 #: Default camera mounting: looking straight up, image +x along body forward.
 R_BODY_CAMERA_UP = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
@@ -81,6 +81,17 @@ def matrix_to_euler_zyx(R_nb: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
     roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
     yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
     return roll, pitch, yaw
+
+
+def euler_zyx_rate_matrix(roll_rad: ArrayLike, pitch_rad: ArrayLike) -> NDArray[np.float64]:
+    """``W`` (..., 3, 3): body rates (or a small body-frame attitude error ``dtheta``, the right
+    error ``q = q_hat (x) Exp(dtheta)``) to ZYX angle rates (errors) of roll, pitch, yaw,
+    ``[[1, sr tp, cr tp], [0, cr, -sr], [0, sr/cp, cr/cp]]``; singular at pitch +-90 deg."""
+    r, p = np.asarray(roll_rad, dtype=np.float64), np.asarray(pitch_rad, dtype=np.float64)
+    sr, cr, tp, cp = np.sin(r), np.cos(r), np.tan(p), np.cos(p)
+    z, o = np.zeros_like(sr), np.ones_like(sr)
+    return np.stack([np.stack([o, sr * tp, cr * tp], -1), np.stack([z, cr, -sr], -1),
+                     np.stack([z, sr / cp, cr / cp], -1)], -2)
 
 
 def quat_from_euler_zyx(roll_rad: ArrayLike, pitch_rad: ArrayLike, yaw_rad: ArrayLike) -> NDArray[np.float64]:

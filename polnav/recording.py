@@ -32,7 +32,8 @@ from polnav.errors import PolnavError
 from polnav.geometry import wrap_angle_deg
 from polnav.viz import aop_dop_image
 
-__all__ = ["APPLICATION_ID", "TIMELINE", "RecordingWriter", "replay_blueprint", "write_replay"]
+__all__ = ["APPLICATION_ID", "TIMELINE", "RecordingWriter", "attitude_and_patterns_view", "euler_views", "replay_blueprint",
+           "write_replay"]
 
 APPLICATION_ID = "polnav"
 #: the time of every row: seconds on the autopilot's boot clock (a Rerun duration timeline)
@@ -56,22 +57,32 @@ class _Pattern:
     valid: NDArray[np.bool_]
 
 
+def attitude_and_patterns_view() -> rrb.Vertical:
+    """The 3D attitudes and sun over the two pattern images (the replay's and the live view's)."""
+    return rrb.Vertical(
+        rrb.Spatial3DView(origin="world", name="attitude and sun (NED)"),
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="images/aop_dop", name="AoP (hue), DoP (brightness)"),
+            rrb.Spatial2DView(origin="images/dop", name="DoP"),
+        ),
+        row_shares=[3, 2],
+    )
+
+
+def euler_views() -> list[rrb.TimeSeriesView]:
+    """Yaw, roll and pitch (deg), one view each."""
+    return [rrb.TimeSeriesView(origin=f"series/{a}_deg", name=f"{a} (deg)") for a in ("yaw", "roll", "pitch")]
+
+
 def replay_blueprint() -> rrb.Blueprint:
     """The layout: the 3D attitudes and sun with the two pattern images under them; yaw, roll
     and pitch with their sigma bands, then tabs of test ratios, innovations, polnav minus the
     autopilot and the gyro bias; the event log and the record."""
     return rrb.Blueprint(
         rrb.Horizontal(
+            attitude_and_patterns_view(),
             rrb.Vertical(
-                rrb.Spatial3DView(origin="world", name="attitude and sun (NED)"),
-                rrb.Horizontal(
-                    rrb.Spatial2DView(origin="images/aop_dop", name="AoP (hue), DoP (brightness)"),
-                    rrb.Spatial2DView(origin="images/dop", name="DoP"),
-                ),
-                row_shares=[3, 2],
-            ),
-            rrb.Vertical(
-                *(rrb.TimeSeriesView(origin=f"series/{a}_deg", name=f"{a} (deg)") for a in ("yaw", "roll", "pitch")),
+                *euler_views(),
                 rrb.Tabs(
                     rrb.TimeSeriesView(origin="series/test_ratio", name="test ratios (gate 1)"),
                     rrb.TimeSeriesView(origin="series/innovation", name="innovations"),

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from polnav.compass.exposure import CompassFix
 from polnav.geometry import euler_zyx_from_quat
-from polnav.recording import TIMELINE, RecordingWriter
+from polnav.recording import TIMELINE, RecordingWriter, attitude_and_patterns_view, euler_views
 from polnav.replay.result import ReplayImage
 
 __all__ = ["LiveView", "companion_blueprint"]
@@ -27,16 +27,9 @@ def companion_blueprint() -> rrb.Blueprint:
     health; the status messages."""
     return rrb.Blueprint(
         rrb.Horizontal(
+            attitude_and_patterns_view(),
             rrb.Vertical(
-                rrb.Spatial3DView(origin="world", name="attitude and sun (NED)"),
-                rrb.Horizontal(
-                    rrb.Spatial2DView(origin="images/aop_dop", name="AoP (hue), DoP (brightness)"),
-                    rrb.Spatial2DView(origin="images/dop", name="DoP"),
-                ),
-                row_shares=[3, 2],
-            ),
-            rrb.Vertical(
-                *(rrb.TimeSeriesView(origin=f"series/{a}_deg", name=f"{a} (deg)") for a in ("yaw", "roll", "pitch")),
+                *euler_views(),
                 rrb.TimeSeriesView(origin="series/link", name="link health"),
             ),
             rrb.TextLogView(origin="events", name="status"),

@@ -54,6 +54,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from polnav.checks import covariance, number, vector
 from polnav.errors import PolnavError
+from polnav.geometry import euler_zyx_rate_matrix
 
 __all__ = [
     "AUTOPILOTS",
@@ -123,9 +124,7 @@ def euler_zyx_error_jacobian(q_nb: ArrayLike) -> NDArray[np.float64]:
     cp = math.hypot(R[2, 1], R[2, 2])
     if cp < 1e-6:
         raise PolnavError("the ZYX angles are singular at pitch +-90 deg: no Euler covariance there")
-    tp = -R[2, 0] / cp
-    sr, cr = math.sin(roll), math.cos(roll)
-    return np.array([[1.0, sr * tp, cr * tp], [0.0, cr, -sr], [0.0, sr / cp, cr / cp]])
+    return euler_zyx_rate_matrix(roll, math.atan2(-R[2, 0], cp))
 
 
 def px4_yaw_uses_321(q_nb: ArrayLike) -> bool:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from polnav.geometry import euler_zyx_from_quat, wrap_angle_deg
+from polnav.geometry import euler_zyx_from_quat, euler_zyx_rate_matrix, wrap_angle_deg
 from polnav.replay.context import AutopilotAttitude
 from polnav.replay.result import ReplaySeries
 
@@ -26,13 +26,8 @@ _TURN_WINDOW_S = 1.0
 
 def euler_sigma_deg(euler_rad: NDArray, P: NDArray) -> NDArray[np.float64]:
     """1-sigma (deg) of ZYX roll, pitch, yaw for body attitude errors of covariance ``P[:, :3, :3]``:
-    ``sqrt(diag(W P W^T))``, ``W = [[1, sin(r) tan(p), cos(r) tan(p)], [0, cos(r), -sin(r)],
-    [0, sin(r)/cos(p), cos(r)/cos(p)]]`` (body rates to ZYX angle rates)."""
-    r, p = euler_rad[:, 0], euler_rad[:, 1]
-    sr, cr, tp, cp = np.sin(r), np.cos(r), np.tan(p), np.cos(p)
-    z, o = np.zeros_like(r), np.ones_like(r)
-    W = np.stack([np.stack([o, sr * tp, cr * tp], -1), np.stack([z, cr, -sr], -1),
-                  np.stack([z, sr / cp, cr / cp], -1)], -2)
+    ``sqrt(diag(W P W^T))``, ``W`` :func:`polnav.geometry.euler_zyx_rate_matrix`."""
+    W = euler_zyx_rate_matrix(euler_rad[:, 0], euler_rad[:, 1])
     C = np.einsum("nij,njk,nlk->nil", W, P[:, :3, :3], W)
     return np.rad2deg(np.sqrt(np.clip(np.diagonal(C, axis1=1, axis2=2), 0.0, None)))
 
